@@ -1,0 +1,95 @@
+"""Build the configured device from its config section.
+
+Each registry maps a ``kind`` to its config dataclass and the dotted path of the
+class implementing the interface; the class is imported only when built, so a
+missing optional dependency of one driver never breaks another, and raises
+:class:`~drivers.errors.DriverUnavailable` saying what to install.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+from drivers.base import MobileBase
+from drivers.camera import DepthCamera
+from drivers.clock import Clock
+from drivers.errors import DriverUnavailable
+from drivers.playback.config import PlaybackCameraConfig
+from drivers.sim.config import KinematicBaseConfig
+from drivers.speaker import Speaker
+from drivers.speech.config import LogSpeakerConfig, Pyttsx3SpeakerConfig
+
+
+@dataclass(frozen=True)
+class DriverKind:
+    """One implementation of an interface: its config dataclass and its class."""
+
+    config: type
+    target: str  # "module:Class"
+    summary: str
+
+    def load(self) -> type:
+        module_name, _, class_name = self.target.partition(":")
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as exc:
+            raise DriverUnavailable(
+                f"driver {self.target} cannot be imported: {exc}; install the project with "
+                "`make setup` (or `pip install -e .`)"
+            ) from exc
+        return getattr(module, class_name)
+
+
+CAMERAS: dict[str, DriverKind] = {
+    "playback": DriverKind(
+        PlaybackCameraConfig,
+        "drivers.playback.camera:PlaybackCamera",
+        "replays a recording folder (docs/recording-format.md)",
+    ),
+}
+
+BASES: dict[str, DriverKind] = {
+    "kinematic": DriverKind(
+        KinematicBaseConfig,
+        "drivers.sim.kinematic_base:SimBase",
+        "simulated holonomic base with velocity and acceleration limits and odometry",
+    ),
+}
+
+SPEAKERS: dict[str, DriverKind] = {
+    "log": DriverKind(
+        LogSpeakerConfig, "drivers.speech.log_speaker:LogSpeaker", "logs and records utterances"
+    ),
+    "pyttsx3": DriverKind(
+        Pyttsx3SpeakerConfig,
+        "drivers.speech.pyttsx3_speaker:Pyttsx3Speaker",
+        "speaks through pyttsx3 and espeak-ng in a worker thread",
+    ),
+}
+
+
+def _build(registry: dict[str, DriverKind], what: str, kind: str, *args: Any) -> Any:
+    try:
+        entry = registry[kind]
+    except KeyError:
+        raise DriverUnavailable(
+            f"unknown {what} kind {kind!r}; known: {', '.join(sorted(registry))}"
+        ) from None
+    return entry.load()(*args)
+
+
+def make_camera(kind: str, config: Any, clock: Clock) -> DepthCamera:
+    """The camera of this kind, built from its config dataclass."""
+    return _build(CAMERAS, "camera", kind, config, clock)
+
+
+def make_base(kind: str, config: Any, clock: Clock) -> MobileBase:
+    """The mobile base of this kind, built from its config dataclass."""
+    return _build(BASES, "base", kind, config, clock)
+
+
+def make_speaker(kind: str, config: Any, clock: Clock) -> Speaker:
+    """The speaker of this kind, built from its config dataclass."""
+    return _build(SPEAKERS, "speech", kind, config, clock)

@@ -1,0 +1,638 @@
+"""The project's recording format: a folder of 16-bit depth PNGs with a JSON index.
+
+Layout (documented in full in ``docs/recording-format.md``)::
+
+    recording.json      format, version, fps, intrinsics, camera mount, depth scale,
+                        source, frame_count
+    frames.jsonl        one JSON object per frame: index, stamp, depth, odom [, truth]
+    depth/000000.png    16-bit single-channel PNG, millimetres, 0 = no reading
+
+:class:`RecordingWriter` writes one, :class:`RecordingReader` reads one. Every
+problem with a recording raises :class:`RecordingError`, which names the file
+(and line) and says what is wrong. PNGs are decoded with open3d, but only after
+:func:`check_png` has verified the file's structure: open3d returns a partly
+decoded image, with nothing but a console warning, for a PNG that is cut short or
+corrupt inside its compressed data.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import math
+import os
+import struct
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from drivers.types import CameraMount, Intrinsics, Pose2D
+
+FORMAT_NAME = "robotapp-recording"
+FORMAT_VERSION = 1
+META_FILE = "recording.json"
+FRAMES_FILE = "frames.jsonl"
+DEPTH_DIR = "depth"
+DEPTH_SCALE_M = 0.001  # what the writer uses: one PNG unit is one millimetre
+MAX_DEPTH_UNITS = 65535
+
+# Short, stable reasons (RecordingError.reason), fit to count bad frames by.
+MALFORMED = "malformed recording"
+MISSING_FILE = "missing depth file"
+UNREADABLE_PNG = "unreadable PNG"
+WRONG_FORMAT = "not a 16-bit single-channel PNG"
+WRONG_SIZE = "wrong image size"
+
+_log = logging.getLogger("drivers.playback")
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# open3d's PNG quality 0-2 selects libpng's fast compression: about 4x quicker than
+# the default on noisy depth (25 ms instead of 110 ms for a qHD frame), and the
+# files come out no larger. A live recorder has to keep up with 15-30 frames/s.
+_PNG_WRITE_QUALITY = 1
+
+
+class RecordingError(ValueError):
+    """A recording cannot be read or written.
+
+    ``str(error)`` names the file (and, for JSON files, the line) and the problem;
+    ``path`` and ``line`` hold them, and ``reason`` is one of the short constants
+    of this module (``UNREADABLE_PNG``, ``WRONG_SIZE``, ...) for counting.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: Path | str | None = None,
+        line: int | None = None,
+        reason: str = MALFORMED,
+    ) -> None:
+        where = ""
+        if path is not None:
+            where = f"{path}:{line}: " if line is not None else f"{path}: "
+        super().__init__(where + message)
+        self.path = Path(path) if path is not None else None
+        self.line = line
+        self.reason = reason
+        self.detail = message
+
+
+@dataclass(frozen=True, slots=True)
+class RecordingMeta:
+    """Contents of ``recording.json``.
+
+    ``fps`` is the nominal frame rate (the stamps in ``frames.jsonl`` are what
+    counts; fps gives the period used between a loop's last and first frame).
+    ``depth_scale_m`` is metres per PNG unit. ``frame_count`` is what the writer
+    wrote when it closed (0 if it was interrupted); the reader trusts
+    ``frames.jsonl``.
+    """
+
+    fps: float
+    intrinsics: Intrinsics
+    mount: CameraMount
+    depth_scale_m: float = DEPTH_SCALE_M
+    source: str = ""
+    frame_count: int = 0
+    version: int = FORMAT_VERSION
+
+    def to_json(self) -> dict[str, Any]:
+        i, m = self.intrinsics, self.mount
+        return {
+            "format": FORMAT_NAME,
+            "version": self.version,
+            "fps": self.fps,
+            "intrinsics": {
+                "width": i.width,
+                "height": i.height,
+                "fx": i.fx,
+                "fy": i.fy,
+                "cx": i.cx,
+                "cy": i.cy,
+            },
+            "mount": {"x": m.x, "y": m.y, "z": m.z, "roll": m.roll, "pitch": m.pitch, "yaw": m.yaw},
+            "depth_scale_m": self.depth_scale_m,
+            "source": self.source,
+            "frame_count": self.frame_count,
+        }
+
+    @classmethod
+    def from_json(cls, obj: Any, path: Path | str) -> RecordingMeta:
+        """Validate a parsed ``recording.json``; RecordingError names the bad key."""
+
+        def fail(message: str) -> RecordingError:
+            return RecordingError(message, path=path)
+
+        if not isinstance(obj, dict):
+            raise fail(f"expected a JSON object, got {_json_type(obj)}")
+        if obj.get("format") != FORMAT_NAME:
+            raise fail(f"'format' is {obj.get('format')!r}, expected {FORMAT_NAME!r}")
+        version = obj.get("version")
+        if version != FORMAT_VERSION or isinstance(version, bool):
+            raise fail(f"'version' is {version!r}; this reader reads version {FORMAT_VERSION}")
+        fps = _number(obj, "fps", fail, positive=True)
+        intr = _section(obj, "intrinsics", fail)
+        width = _integer(intr, "width", fail, prefix="intrinsics.")
+        height = _integer(intr, "height", fail, prefix="intrinsics.")
+        intrinsics = Intrinsics(
+            width=width,
+            height=height,
+            fx=_number(intr, "fx", fail, positive=True, prefix="intrinsics."),
+            fy=_number(intr, "fy", fail, positive=True, prefix="intrinsics."),
+            cx=_number(intr, "cx", fail, prefix="intrinsics."),
+            cy=_number(intr, "cy", fail, prefix="intrinsics."),
+        )
+        mount_obj = _section(obj, "mount", fail)
+        mount = CameraMount(
+            **{k: _number(mount_obj, k, fail, prefix="mount.") for k in _MOUNT_KEYS}
+        )
+        scale = _number(obj, "depth_scale_m", fail, positive=True)
+        source = obj.get("source", "")
+        if not isinstance(source, str):
+            raise fail(f"'source' is {_json_type(source)}, expected a string")
+        frame_count = obj.get("frame_count", 0)
+        if isinstance(frame_count, bool) or not isinstance(frame_count, int) or frame_count < 0:
+            raise fail(f"'frame_count' is {frame_count!r}, expected an integer >= 0")
+        return cls(fps, intrinsics, mount, scale, source, frame_count, version)
+
+
+_MOUNT_KEYS = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True, slots=True)
+class FrameEntry:
+    """One line of ``frames.jsonl``.
+
+    ``stamp`` is seconds since the recording started; ``depth_file`` the absolute
+    path of the frame's PNG (which may be missing or broken: that shows only in
+    :meth:`RecordingReader.load_depth`); ``odom`` the robot's odometry pose;
+    ``truth`` the line's optional ``truth`` value, passed through untouched
+    (None when absent).
+    """
+
+    index: int
+    stamp: float
+    depth_file: Path
+    odom: Pose2D
+    truth: Any = None
+
+
+# -- depth encoding -----------------------------------------------------------------------------
+
+
+def encode_depth_mm(depth_m: np.ndarray) -> np.ndarray:
+    """Metres to PNG units (uint16 millimetres), rounding to the nearest millimetre.
+
+    No reading (0), NaN, infinite, negative values and anything above 65.535 m
+    become 0.
+    """
+    d = np.asarray(depth_m, dtype=np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        mm = np.rint(d * 1000.0)
+        valid = np.isfinite(mm) & (mm > 0) & (mm <= MAX_DEPTH_UNITS)
+    return np.where(valid, mm, 0).astype(np.uint16)
+
+
+def decode_depth(units: np.ndarray, depth_scale_m: float = DEPTH_SCALE_M) -> np.ndarray:
+    """PNG units to float32 metres (0 stays 0 = no reading)."""
+    if depth_scale_m == DEPTH_SCALE_M:
+        # Dividing by 1000 rounds correctly; multiplying by 0.001 (inexact) can be 1 ulp off.
+        return units.astype(np.float32) / np.float32(1000.0)
+    return (units.astype(np.float64) * depth_scale_m).astype(np.float32)
+
+
+# -- PNG files ----------------------------------------------------------------------------------
+
+
+@functools.cache
+def _open3d() -> ModuleType:
+    """open3d, imported on first use (about 1 s), with its console warnings silenced:
+    every failure it would print is detected and reported here instead."""
+    import open3d
+
+    open3d.utility.set_verbosity_level(open3d.utility.VerbosityLevel.Error)
+    return open3d
+
+
+_COLOUR_TYPES = {0: "greyscale", 2: "RGB", 3: "palette", 4: "greyscale+alpha", 6: "RGBA"}
+
+
+def check_png(data: bytes, path: Path | str, expected: Intrinsics | None = None) -> tuple[int, int]:
+    """Verify that ``data`` is a complete, intact 16-bit greyscale PNG; return (width, height).
+
+    Checks the signature, every chunk's length and CRC, that IHDR comes first and
+    IEND last, and that the compressed image data inflate to exactly the expected
+    number of bytes with valid row filters. With ``expected``, the image must be
+    ``expected.width`` x ``expected.height`` (checked before inflating anything).
+    Raises RecordingError with reason UNREADABLE_PNG (truncated, corrupt, not a
+    PNG), WRONG_FORMAT (another bit depth or colour type) or WRONG_SIZE.
+    """
+
+    def bad(message: str, reason: str = UNREADABLE_PNG) -> RecordingError:
+        return RecordingError(message, path=path, reason=reason)
+
+    if not data:
+        raise bad("unreadable PNG: the file is empty")
+    if not data.startswith(_PNG_SIGNATURE):
+        raise bad("unreadable PNG: not a PNG file (bad signature)")
+    pos = len(_PNG_SIGNATURE)
+    header: tuple[int, ...] | None = None
+    idat: list[bytes] = []
+    ended = False
+    while pos < len(data):
+        if pos + 8 > len(data):
+            raise bad("unreadable PNG: truncated (the file ends inside a chunk header)")
+        (length,) = struct.unpack_from(">I", data, pos)
+        ctype = data[pos + 4 : pos + 8]
+        end = pos + 12 + length
+        if end > len(data):
+            name = ctype.decode("latin-1")
+            raise bad(f"unreadable PNG: truncated (the file ends inside a {name!r} chunk)")
+        body = data[pos + 8 : pos + 8 + length]
+        (crc,) = struct.unpack_from(">I", data, pos + 8 + length)
+        if zlib.crc32(ctype + body) != crc:
+            raise bad(f"unreadable PNG: corrupt (CRC mismatch in a {ctype!r} chunk)")
+        if header is None:
+            if ctype != b"IHDR" or length != 13:
+                raise bad("unreadable PNG: the first chunk is not a valid IHDR")
+            header = struct.unpack(">IIBBBBB", body)
+        elif ctype == b"IDAT":
+            idat.append(body)
+        elif ctype == b"IEND":
+            ended = True
+            break
+        pos = end
+    if header is None:
+        raise bad("unreadable PNG: no IHDR chunk")
+    if not ended:
+        raise bad("unreadable PNG: truncated (no IEND chunk)")
+    width, height, bit_depth, colour, _compression, _filter, interlace = header
+    if bit_depth != 16 or colour != 0:
+        kind = _COLOUR_TYPES.get(colour, f"colour type {colour}")
+        raise bad(
+            f"{WRONG_FORMAT}: the image is {bit_depth}-bit {kind}, expected 16-bit greyscale "
+            "millimetres",
+            WRONG_FORMAT,
+        )
+    if width == 0 or height == 0:
+        raise bad("unreadable PNG: the image is empty (0 pixels)")
+    if expected is not None and (width, height) != (expected.width, expected.height):
+        raise bad(
+            f"{WRONG_SIZE}: the image is {width}x{height}, the recording's intrinsics say "
+            f"{expected.width}x{expected.height}",
+            WRONG_SIZE,
+        )
+    stride = 1 + 2 * width
+    if interlace:
+        expected = sum(
+            h * (1 + 2 * w) for w, h in _adam7_pass_sizes(width, height) if w > 0 and h > 0
+        )
+    else:
+        expected = height * stride
+    inflater = zlib.decompressobj()
+    try:
+        raw = inflater.decompress(b"".join(idat), expected + 1)
+    except zlib.error as exc:
+        raise bad(f"unreadable PNG: corrupt image data ({exc})") from None
+    if len(raw) != expected or not inflater.eof:
+        raise bad(
+            f"unreadable PNG: corrupt image data ({len(raw)} bytes inflated, expected {expected})"
+        )
+    if not interlace:
+        filters = np.frombuffer(raw, dtype=np.uint8)[::stride]
+        if (filters > 4).any():
+            raise bad("unreadable PNG: corrupt image data (invalid row filter)")
+    return width, height
+
+
+def _adam7_pass_sizes(width: int, height: int) -> list[tuple[int, int]]:
+    passes = ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4), (0, 2, 2, 4), (1, 0, 2, 2))
+    sizes = [
+        ((width - x0 + dx - 1) // dx, (height - y0 + dy - 1) // dy) for x0, y0, dx, dy in passes
+    ]
+    sizes.append((width, height // 2))
+    return sizes
+
+
+def read_depth_png(path: Path | str, expected: Intrinsics | None = None) -> np.ndarray:
+    """The (height, width) uint16 array of a 16-bit greyscale PNG.
+
+    With ``expected``, the image must be ``expected.width`` x ``expected.height``.
+    Raises RecordingError naming the file: MISSING_FILE, UNREADABLE_PNG (also for
+    truncated or corrupt files), WRONG_FORMAT or WRONG_SIZE. Thread-safe.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise RecordingError(
+            f"{MISSING_FILE}: no such file", path=path, reason=MISSING_FILE
+        ) from None
+    except OSError as exc:
+        raise RecordingError(
+            f"unreadable PNG: {exc.strerror or exc}", path=path, reason=UNREADABLE_PNG
+        ) from None
+    width, height = check_png(data, path, expected)
+    image = _open3d().io.read_image(str(path))
+    units = np.asarray(image)
+    if image.is_empty() or units.dtype != np.uint16 or units.shape != (height, width):
+        raise RecordingError(
+            f"unreadable PNG: open3d decoded it as {units.dtype} {units.shape}",
+            path=path,
+            reason=UNREADABLE_PNG,
+        )
+    return units.copy()
+
+
+def write_depth_png(path: Path | str, units: np.ndarray) -> None:
+    """Write a (height, width) uint16 array as a 16-bit greyscale PNG; RecordingError on failure."""
+    if units.dtype != np.uint16 or units.ndim != 2:
+        raise ValueError(f"expected a 2-D uint16 array, got {units.dtype} {units.shape}")
+    o3d = _open3d()
+    image = o3d.geometry.Image(np.ascontiguousarray(units))
+    if not o3d.io.write_image(str(path), image, quality=_PNG_WRITE_QUALITY):
+        raise RecordingError("could not write the PNG (open3d failed)", path=path)
+
+
+# -- reader -------------------------------------------------------------------------------------
+
+
+class RecordingReader:
+    """A recording folder, opened and validated.
+
+    Opening reads ``recording.json`` and every line of ``frames.jsonl`` and raises
+    RecordingError (naming the file and line) for a missing folder or file, bad
+    JSON or a bad value; the depth PNGs are read only by :meth:`load_depth`. Blank
+    lines are ignored, and so is an unparsable last line without a final newline
+    (a write that was interrupted). ``len()`` and iteration give the frames of
+    ``frames.jsonl``, in order.
+    """
+
+    def __init__(self, path: Path | str) -> None:
+        self.path = Path(path)
+        self.dropped_partial_line = False
+        if not self.path.exists():
+            raise RecordingError("the recording folder does not exist", path=self.path)
+        if not self.path.is_dir():
+            raise RecordingError("not a folder (a recording is a folder)", path=self.path)
+        self.meta = RecordingMeta.from_json(
+            _load_json_file(self.path / META_FILE), self.path / META_FILE
+        )
+        self.entries: tuple[FrameEntry, ...] = tuple(self._read_frames(self.path / FRAMES_FILE))
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __iter__(self) -> Iterator[FrameEntry]:
+        return iter(self.entries)
+
+    def __getitem__(self, index: int) -> FrameEntry:
+        return self.entries[index]
+
+    def load_depth(self, entry: FrameEntry) -> np.ndarray:
+        """The frame's depth as a float32 (height, width) array in metres, 0 = no reading.
+
+        Raises RecordingError naming the file, with reason MISSING_FILE,
+        UNREADABLE_PNG, WRONG_FORMAT or WRONG_SIZE (size against the intrinsics).
+        Thread-safe: meant to run in a worker thread.
+        """
+        units = read_depth_png(entry.depth_file, self.meta.intrinsics)
+        return decode_depth(units, self.meta.depth_scale_m)
+
+    def _read_frames(self, path: Path) -> Iterator[FrameEntry]:
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise RecordingError("missing (every recording has a frame index)", path=path) from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise RecordingError(f"cannot be read: {exc}", path=path) from None
+        lines = text.split("\n")
+        previous = -math.inf
+        count = 0
+        for number, line in enumerate(lines, start=1):
+            if not line.strip():
+                continue
+            try:
+                obj = json.loads(line)
+            except json.JSONDecodeError as exc:
+                if number == len(lines):  # no newline after it: an interrupted write
+                    self.dropped_partial_line = True
+                    _log.warning(
+                        "%s:%d: ignoring an incomplete last line (an interrupted write)",
+                        path,
+                        number,
+                    )
+                    return
+                raise RecordingError(
+                    f"not valid JSON ({exc.msg})", path=path, line=number
+                ) from None
+            entry = self._entry(obj, count, previous, path, number)
+            previous = entry.stamp
+            count += 1
+            yield entry
+
+    def _entry(self, obj: Any, count: int, previous: float, path: Path, number: int) -> FrameEntry:
+        def fail(message: str) -> RecordingError:
+            return RecordingError(message, path=path, line=number)
+
+        if not isinstance(obj, dict):
+            raise fail(f"expected a JSON object, got {_json_type(obj)}")
+        index = obj.get("index")
+        if index != count or isinstance(index, bool):
+            raise fail(f"'index' is {index!r}, expected {count} (frames are numbered from 0)")
+        stamp = _number(obj, "stamp", fail)
+        if stamp < previous:
+            raise fail(f"'stamp' {stamp} is earlier than the previous frame's {previous}")
+        depth = obj.get("depth")
+        if not isinstance(depth, str) or not depth:
+            raise fail(f"'depth' is {depth!r}, expected a file name like 'depth/000000.png'")
+        relative = Path(depth)
+        if relative.is_absolute() or ".." in relative.parts:
+            raise fail(f"'depth' {depth!r} must be a path inside the recording folder")
+        odom = obj.get("odom")
+        if (
+            not isinstance(odom, list)
+            or len(odom) != 3
+            or not all(_is_number(v) and math.isfinite(v) for v in odom)
+        ):
+            raise fail(f"'odom' is {odom!r}, expected [x, y, yaw] (3 finite numbers)")
+        return FrameEntry(
+            index=index,
+            stamp=stamp,
+            depth_file=self.path / relative,
+            odom=Pose2D(float(odom[0]), float(odom[1]), float(odom[2])),
+            truth=obj.get("truth"),
+        )
+
+
+# -- writer -------------------------------------------------------------------------------------
+
+
+class RecordingWriter:
+    """Writes a recording folder, frame by frame; use it as a context manager.
+
+    The folder is created if needed and must not already hold a recording. Each
+    :meth:`write` stores the PNG, then appends and flushes the frame's line of
+    ``frames.jsonl``, so a process that dies mid-recording leaves a readable
+    recording of the frames written so far. ``recording.json`` is written when
+    the writer opens and rewritten (atomically) with ``frame_count`` on
+    :meth:`close`. Not thread-safe: one writer per thread.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        intrinsics: Intrinsics,
+        mount: CameraMount,
+        fps: float,
+        source: str = "",
+    ) -> None:
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be a positive number, got {fps!r}")
+        self.path = Path(path)
+        self.meta = RecordingMeta(fps=float(fps), intrinsics=intrinsics, mount=mount, source=source)
+        if (self.path / META_FILE).exists() or (self.path / FRAMES_FILE).exists():
+            raise RecordingError("already holds a recording; not overwriting it", path=self.path)
+        (self.path / DEPTH_DIR).mkdir(parents=True, exist_ok=True)
+        self._write_meta()
+        self._frames = (self.path / FRAMES_FILE).open("x", encoding="utf-8")
+        self._count = 0
+        self._last_stamp = -math.inf
+
+    @property
+    def frame_count(self) -> int:
+        """Frames written so far."""
+        return self._count
+
+    def write(
+        self,
+        depth_m: np.ndarray,
+        stamp: float,
+        odom: Pose2D | None = None,
+        truth: Any = None,
+    ) -> FrameEntry:
+        """Append one frame and return its entry.
+
+        ``depth_m`` is a (height, width) array in metres (0 = no reading; NaN,
+        infinite, negative and > 65.535 m are stored as 0; see
+        :func:`encode_depth_mm`). ``stamp`` is seconds since the recording
+        started, never earlier than the previous frame's. ``odom`` defaults to the
+        origin. ``truth``, if not None, is stored under the line's ``truth`` key; it
+        must be JSON-serialisable with finite numbers. Raises ValueError (bad
+        arguments, closed writer) or RecordingError (the PNG could not be written).
+        """
+        if self._frames.closed:
+            raise ValueError("the recording writer is closed")
+        intr = self.meta.intrinsics
+        depth = np.asarray(depth_m)
+        if depth.shape != (intr.height, intr.width):
+            raise ValueError(
+                f"depth has shape {depth.shape}, the intrinsics say ({intr.height}, {intr.width})"
+            )
+        stamp = float(stamp)
+        if not math.isfinite(stamp) or stamp < self._last_stamp:
+            raise ValueError(
+                f"stamp {stamp} must be finite and not earlier than the previous {self._last_stamp}"
+            )
+        odom = odom or Pose2D()
+        pose = [float(odom.x), float(odom.y), float(odom.yaw)]
+        if not all(math.isfinite(v) for v in pose):
+            raise ValueError(f"odom {odom} must be finite")
+        name = f"{DEPTH_DIR}/{self._count:06d}.png"
+        line: dict[str, Any] = {"index": self._count, "stamp": stamp, "depth": name, "odom": pose}
+        if truth is not None:
+            line["truth"] = truth
+        text = json.dumps(line, allow_nan=False, separators=(",", ":")) + "\n"
+        write_depth_png(self.path / name, encode_depth_mm(depth))
+        self._frames.write(text)
+        self._frames.flush()
+        entry = FrameEntry(self._count, stamp, self.path / name, Pose2D(*pose), truth)
+        self._count += 1
+        self._last_stamp = stamp
+        return entry
+
+    def close(self) -> None:
+        """Finish the recording: close ``frames.jsonl`` and rewrite ``recording.json``
+        with the frame count. Idempotent."""
+        if self._frames.closed:
+            return
+        self._frames.close()
+        self.meta = RecordingMeta(
+            fps=self.meta.fps,
+            intrinsics=self.meta.intrinsics,
+            mount=self.meta.mount,
+            source=self.meta.source,
+            frame_count=self._count,
+        )
+        self._write_meta()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _write_meta(self) -> None:
+        target = self.path / META_FILE
+        tmp = target.with_name(META_FILE + ".tmp")
+        tmp.write_text(json.dumps(self.meta.to_json(), indent=2) + "\n", encoding="utf-8")
+        os.replace(tmp, target)
+
+
+# -- helpers ------------------------------------------------------------------------------------
+
+
+def _load_json_file(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise RecordingError("missing (not a recording folder?)", path=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingError(f"cannot be read: {exc}", path=path) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise RecordingError(
+            f"not valid JSON ({exc.msg}, column {exc.colno})", path=path, line=exc.lineno
+        ) from None
+
+
+def _json_type(value: Any) -> str:
+    return {dict: "an object", list: "an array", str: "a string", bool: "a boolean"}.get(
+        type(value), "null" if value is None else "a number"
+    )
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _number(
+    obj: dict[str, Any], key: str, fail: Any, *, positive: bool = False, prefix: str = ""
+) -> float:
+    value = obj.get(key)
+    if not _is_number(value) or not math.isfinite(value) or (positive and value <= 0):
+        what = "a positive number" if positive else "a finite number"
+        raise fail(f"'{prefix}{key}' is {value!r}, expected {what}")
+    return float(value)
+
+
+def _integer(obj: dict[str, Any], key: str, fail: Any, *, prefix: str = "") -> int:
+    value = obj.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise fail(f"'{prefix}{key}' is {value!r}, expected a positive integer")
+    return value
+
+
+def _section(obj: dict[str, Any], key: str, fail: Any) -> dict[str, Any]:
+    value = obj.get(key)
+    if not isinstance(value, dict):
+        raise fail(f"'{key}' is {value!r}, expected an object")
+    return value

@@ -1,0 +1,1 @@
+"""Simulated devices: the kinematic base (and, later, the simulated world)."""

@@ -1,0 +1,112 @@
+"""SimBase: a holonomic kinematic base with velocity and acceleration limits.
+
+Model, per integration step dt (at most 10 ms): the commanded body velocity
+u = (vx, vy, omega) is clamped to |vx|, |vy| <= v_max and |omega| <= omega_max;
+the actual velocity v follows it at the acceleration ramps,
+v <- v + clip(u - v, -a dt, a dt) (alpha for omega); the odometry pose integrates
+heading first, then the body-frame step rotated into the world:
+yaw <- yaw + omega dt, (x, y) <- (x, y) + R(yaw) (vx, vy) dt.
+Like a real Robotino, the base stops (u = 0) when no command arrived for
+``command_timeout_s``. ``press_bumper()`` simulates contact; the bumper then
+reads true and the base stops until ``release_bumper()``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import IO
+
+from drivers.base import MobileBase
+from drivers.clock import Clock
+from drivers.sim.config import KinematicBaseConfig
+from drivers.types import BaseState, Pose2D, Velocity
+
+_MAX_STEP_S = 0.01
+
+
+def _clip(value: float, limit: float) -> float:
+    return max(-limit, min(limit, value))
+
+
+def _approach(current: float, target: float, max_delta: float) -> float:
+    return current + _clip(target - current, max_delta)
+
+
+class SimBase(MobileBase):
+    """Simulated holonomic base integrating odometry on the given clock."""
+
+    def __init__(self, config: KinematicBaseConfig, clock: Clock) -> None:
+        self.config = config
+        self.clock = clock
+        x, y, yaw = config.start_pose
+        self._pose = Pose2D(x, y, yaw)
+        self._velocity = Velocity()
+        self._command = Velocity()
+        self._last_command_time = -math.inf
+        self._last_update = clock.now()
+        self._bumper = False
+        self._trace: IO[str] | None = None
+        self.commands: list[tuple[float, Velocity]] = []  # last commands, for inspection
+        self.command_count = 0
+
+    async def open(self) -> None:
+        if self.config.trace and self._trace is None:
+            path = Path(self.config.trace)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._trace = path.open("a", buffering=1, encoding="utf-8")
+
+    def _integrate(self, now: float) -> None:
+        """Advance velocity and pose from the last update to ``now``."""
+        cfg = self.config
+        t = self._last_update
+        while t < now:
+            dt = min(_MAX_STEP_S, now - t)
+            commanded = self._command
+            if self._bumper or t - self._last_command_time > cfg.command_timeout_s:
+                commanded = Velocity()
+            v = self._velocity
+            vx = _approach(v.vx, _clip(commanded.vx, cfg.max_speed_mps), cfg.max_accel_mps2 * dt)
+            vy = _approach(v.vy, _clip(commanded.vy, cfg.max_speed_mps), cfg.max_accel_mps2 * dt)
+            om = _approach(
+                v.omega, _clip(commanded.omega, cfg.max_omega_radps), cfg.max_alpha_radps2 * dt
+            )
+            self._velocity = Velocity(vx, vy, om)
+            p = self._pose
+            yaw = p.yaw + om * dt
+            c, s = math.cos(yaw), math.sin(yaw)
+            self._pose = Pose2D(p.x + (c * vx - s * vy) * dt, p.y + (s * vx + c * vy) * dt, yaw)
+            t += dt
+        self._last_update = max(self._last_update, now)
+
+    async def set_velocity(self, vx: float, vy: float, omega: float) -> None:
+        now = self.clock.now()
+        self._integrate(now)
+        self._command = Velocity(float(vx), float(vy), float(omega))
+        self._last_command_time = now
+        self.command_count += 1
+        self.commands.append((now, self._command))
+        del self.commands[:-1000]
+        if self._trace is not None:
+            self._trace.write(
+                json.dumps({"t": round(now, 6), "vx": vx, "vy": vy, "omega": omega}) + "\n"
+            )
+
+    async def state(self) -> BaseState:
+        now = self.clock.now()
+        self._integrate(now)
+        return BaseState(stamp=now, pose=self._pose, velocity=self._velocity, bumper=self._bumper)
+
+    def press_bumper(self) -> None:
+        """Simulate bumper contact: the bumper reads true and the base stops."""
+        self._bumper = True
+
+    def release_bumper(self) -> None:
+        self._bumper = False
+
+    async def close(self) -> None:
+        await self.stop()
+        if self._trace is not None:
+            self._trace.close()
+            self._trace = None

@@ -1,0 +1,1 @@
+"""Speakers: the log speaker and the pyttsx3 + espeak-ng speaker."""

@@ -1,0 +1,375 @@
+"""The asyncio application: one frame's way from the camera to the base.
+
+camera task -> latest-frame mailbox (old frames dropped, counted) -> perception
+worker thread -> behaviour (on the loop, per estimate) -> motion governor (the
+only writer to the base, fixed rate) -> base. Prompts go through a bounded
+speech queue to the speaker. A service task pings the systemd watchdog only
+while the perception worker and the governor are alive, and sends STATUS=.
+
+Shutdown (SIGTERM, SIGINT, the source ending, ``max_runtime_s``, or a failure):
+zero velocity first, STOPPING=1, then tasks are cancelled and drivers closed,
+all within ``service.shutdown_timeout_s``. :meth:`App.run` returns the exit code:
+0 clean, 1 runtime failure.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import logging
+import signal
+import threading
+from collections.abc import Awaitable
+from typing import Any
+
+from behaviors.behavior import Behavior
+from behaviors.hold import HoldBehavior
+from drivers import factory
+from drivers.base import MobileBase
+from drivers.camera import DepthCamera
+from drivers.clock import Clock, MonotonicClock
+from drivers.errors import DriverError
+from drivers.speaker import Speaker
+from drivers.types import DepthFrame, depth_problem
+from robotapp.config import AppConfig
+from robotapp.events import EventLog
+from robotapp.governor import MotionGovernor
+from robotapp.mailbox import LatestMailbox
+from robotapp.perception.passthrough import PassThroughPipeline
+from robotapp.perception.types import PeopleEstimate, PerceptionPipeline
+from robotapp.systemd import Notifier
+from robotapp.worker import PerceptionWorker
+
+log = logging.getLogger("robotapp")
+
+#: Prompts waiting to be spoken; when the speaker falls this far behind, the oldest is dropped.
+SPEECH_QUEUE_SIZE = 8
+
+PIPELINES = {"passthrough": PassThroughPipeline}
+BEHAVIORS = {"hold": HoldBehavior}
+
+
+def resolve_camera_options(config: AppConfig) -> Any:
+    """The camera options, with an empty playback path replaced by the built-in sample."""
+    options = config.camera.options
+    if config.camera.kind == "playback" and not options.path:
+        from robotapp.datasets.sample import default_cache_dir, ensure_sample_recording
+
+        path = ensure_sample_recording(default_cache_dir())
+        log.info("camera: built-in sample recording %s", path)
+        options = dataclasses.replace(options, path=str(path))
+    return options
+
+
+def build_pipeline(config: AppConfig) -> PerceptionPipeline:
+    return PIPELINES[config.perception.kind](config.perception.options)
+
+
+def build_behavior(config: AppConfig) -> Behavior:
+    return BEHAVIORS[config.guidance.kind](config.guidance.options)
+
+
+class App:
+    """Owns the drivers, the tasks and the worker thread of one run."""
+
+    def __init__(
+        self,
+        config: AppConfig,
+        *,
+        clock: Clock | None = None,
+        notifier: Notifier | None = None,
+        camera: DepthCamera | None = None,
+        base: MobileBase | None = None,
+        speaker: Speaker | None = None,
+        pipeline: PerceptionPipeline | None = None,
+        behavior: Behavior | None = None,
+    ) -> None:
+        self.config = config
+        self.clock = clock or MonotonicClock()
+        self.notifier = notifier or Notifier()
+        self.events = EventLog(config.logging.event_log or None, self.clock)
+        self.camera = camera or factory.make_camera(
+            config.camera.kind, resolve_camera_options(config), self.clock
+        )
+        self.base = base or factory.make_base(config.base.kind, config.base.options, self.clock)
+        self.speaker = speaker or factory.make_speaker(
+            config.speech.kind, config.speech.options, self.clock
+        )
+        self.behavior = behavior or build_behavior(config)
+        self.governor = MotionGovernor(config.motion, self.base, self.clock, self.events)
+        self.mailbox: LatestMailbox[DepthFrame] = LatestMailbox()
+        self.worker = PerceptionWorker(
+            pipeline or build_pipeline(config), self.mailbox, self._from_worker, self.clock
+        )
+        self.latest_estimate: PeopleEstimate | None = None
+        self.behavior_state = ""
+        self.frames = 0
+        self.bad_frames = 0
+        self.estimates = 0
+        self.spoken = 0
+        self.speech_dropped = 0
+        self.exit_code = 0
+        self.stop_reason = ""
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._stop = asyncio.Event()
+        self._estimate_ready = asyncio.Event()
+        self._speech: asyncio.Queue[str] = asyncio.Queue(SPEECH_QUEUE_SIZE)
+        self._camera_state = "starting"
+        self._stopping = False
+
+    # -- lifecycle --------------------------------------------------------------
+    def request_stop(self, reason: str, exit_code: int = 0) -> None:
+        """Begin a shutdown (idempotent; the first reason and a failure code win)."""
+        if not self.stop_reason:
+            self.stop_reason = reason
+            log.info("stopping: %s", reason)
+        self.exit_code = max(self.exit_code, exit_code)
+        self._stop.set()
+
+    async def run(self) -> int:
+        """Run until stopped; returns the exit code."""
+        self._loop = asyncio.get_running_loop()
+        self._install_signal_handlers()
+        try:
+            await self.base.open()
+            await self.camera.start()
+        except (DriverError, OSError) as exc:
+            log.error("drivers failed to start: %s", exc)
+            self.events.emit("start_failed", error=str(exc))
+            await self._close_drivers()
+            return 1
+        self._camera_state = "ok"
+        self.worker.start()
+        self.governor.start()
+        tasks = [
+            asyncio.create_task(self._camera_loop(), name="camera"),
+            asyncio.create_task(self._behavior_loop(), name="behaviour"),
+            asyncio.create_task(self._speech_loop(), name="speech"),
+            asyncio.create_task(self._service_loop(), name="service"),
+        ]
+        if self.config.service.max_runtime_s > 0:
+            tasks.append(asyncio.create_task(self._runtime_limit(), name="runtime-limit"))
+        assert self.governor._task is not None
+        watched = [*tasks, self.governor._task]
+        self.notifier.ready()
+        self.notifier.status(self.status_line())
+        self.events.emit("started", config=str(self.config.source))
+        log.info(
+            "running: camera %s, base %s, speech %s, perception %s, guidance %s",
+            self.config.camera.kind,
+            self.config.base.kind,
+            self.config.speech.kind,
+            self.config.perception.kind,
+            self.config.guidance.kind,
+        )
+        stop_wait = asyncio.create_task(self._stop.wait(), name="stop-wait")
+        try:
+            done, _ = await asyncio.wait([stop_wait, *watched], return_when=asyncio.FIRST_COMPLETED)
+            for task in done:
+                if task is not stop_wait and not task.cancelled() and task.exception():
+                    exc = task.exception()
+                    log.error("task %s failed: %r", task.get_name(), exc, exc_info=exc)
+                    self.request_stop(f"task {task.get_name()} failed: {exc!r}", 1)
+                elif task is not stop_wait and not self._stop.is_set():
+                    self.request_stop(f"task {task.get_name()} ended", 1)
+        finally:
+            await self._shutdown([stop_wait, *tasks])
+        return self.exit_code
+
+    async def _shutdown(self, tasks: list[asyncio.Task[Any]]) -> None:
+        self._stopping = True
+        deadline = self.clock.now() + self.config.service.shutdown_timeout_s
+        zero_sent = await self.governor.shutdown(timeout=0.3)  # zero velocity first
+        self.notifier.stopping()
+        self.events.emit("stopping", reason=self.stop_reason, zero_sent=zero_sent)
+        for task in tasks:
+            task.cancel()
+        await asyncio.wait(tasks, timeout=self._left(deadline, 0.4))
+        self.mailbox.close()
+        await self._bounded(self.camera.stop(), self._left(deadline, 0.3), "camera.stop")
+        stopped = await asyncio.to_thread(self.worker.stop, self._left(deadline, 0.4))
+        if not stopped:
+            log.error("perception worker did not stop in time (left behind: daemon thread)")
+        await self._close_drivers(deadline)
+        self.notifier.status(f"stopped: {self.stop_reason}")
+        log.info("summary: %s", self.status_line())
+        self.events.emit("stopped", exit_code=self.exit_code, summary=self.status_line())
+        self.events.close()
+        self.notifier.close()
+
+    async def _close_drivers(self, deadline: float | None = None) -> None:
+        if deadline is None:
+            deadline = self.clock.now() + 1.0
+        await self._bounded(self.speaker.close(), self._left(deadline, 0.5), "speaker.close")
+        await self._bounded(self.base.close(), self._left(deadline, 0.3), "base.close")
+
+    def _left(self, deadline: float, cap: float) -> float:
+        return max(0.05, min(cap, deadline - self.clock.now()))
+
+    async def _bounded(self, awaitable: Awaitable[Any], timeout: float, what: str) -> None:
+        try:
+            await asyncio.wait_for(awaitable, timeout)
+        except TimeoutError:
+            log.error("%s did not finish within %.2f s", what, timeout)
+        except Exception as exc:
+            log.error("%s failed: %s", what, exc)
+
+    def _install_signal_handlers(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        assert self._loop is not None
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            with contextlib.suppress(NotImplementedError, RuntimeError):
+                self._loop.add_signal_handler(sig, self.request_stop, sig.name)
+
+    # -- tasks ------------------------------------------------------------------
+    async def _camera_loop(self) -> None:
+        """Frames into the mailbox; a failing camera is restarted with backoff."""
+        failures = 0
+        while True:
+            try:
+                async for frame in self.camera:
+                    problem = depth_problem(frame.depth, frame.intrinsics)
+                    if problem:
+                        self.bad_frames += 1
+                        if self.bad_frames <= 5 or self.bad_frames % 100 == 0:
+                            log.warning(
+                                "frame %d dropped: %s (%d bad so far)",
+                                frame.seq,
+                                problem,
+                                self.bad_frames,
+                            )
+                        continue
+                    self.mailbox.put(frame)
+                    self.frames += 1
+                    failures = 0
+                    self._camera_state = "ok"
+                self.request_stop("camera stream ended")
+                return
+            except DriverError as exc:
+                failures += 1
+                delay = min(0.5 * 2 ** (failures - 1), self.config.service.camera_retry_max_s)
+                self._camera_state = "reconnecting"
+                log.error(
+                    "camera failed (%s); restarting in %.1f s (attempt %d)", exc, delay, failures
+                )
+                self.events.emit("camera_failed", error=str(exc), retry_in_s=delay)
+                await self._bounded(self.camera.stop(), 1.0, "camera.stop")
+                await self.clock.sleep(delay)
+                try:
+                    await self.camera.start()
+                except DriverError as start_exc:
+                    log.error("camera restart failed: %s", start_exc)
+
+    def _from_worker(self, estimate: PeopleEstimate) -> None:
+        """Called in the worker thread: hand the estimate to the event loop."""
+        loop = self._loop
+        if loop is None or self._stopping:
+            return
+        with contextlib.suppress(RuntimeError):  # the loop closed during shutdown
+            loop.call_soon_threadsafe(self._on_estimate, estimate)
+
+    def _on_estimate(self, estimate: PeopleEstimate) -> None:
+        self.latest_estimate = estimate
+        self.estimates += 1
+        self.governor.perception_updated(estimate.stamp)
+        self._estimate_ready.set()
+
+    async def _behavior_loop(self) -> None:
+        failures = 0
+        while True:
+            await self._estimate_ready.wait()
+            self._estimate_ready.clear()
+            estimate = self.latest_estimate
+            if estimate is None:
+                continue
+            try:
+                decision = self.behavior.update(
+                    estimate, self.governor.last_state, self.clock.now()
+                )
+            except Exception:
+                failures += 1
+                if failures <= 3 or failures % 100 == 0:
+                    log.exception("behaviour failed (%d times); robot held", failures)
+                continue
+            if decision.velocity is not None:
+                self.governor.request(decision.velocity)
+            for text in decision.say:
+                self.say(text)
+            if decision.state != self.behavior_state:
+                log.info("behaviour: %s -> %s", self.behavior_state or "-", decision.state)
+                self.events.emit("behaviour", state=decision.state, previous=self.behavior_state)
+                self.behavior_state = decision.state
+
+    def say(self, text: str) -> None:
+        """Queue a prompt; if the speaker is this far behind, the oldest prompt is dropped."""
+        if self._speech.full():
+            dropped = self._speech.get_nowait()
+            self.speech_dropped += 1
+            log.warning("speech queue full: dropped %r", dropped)
+        self._speech.put_nowait(text)
+
+    async def _speech_loop(self) -> None:
+        while True:
+            text = await self._speech.get()
+            try:
+                await self.speaker.say(text)
+            except (DriverError, TimeoutError, OSError) as exc:
+                log.warning("speech failed for %r: %s", text, exc or type(exc).__name__)
+                self.events.emit("say_failed", text=text, error=str(exc) or type(exc).__name__)
+                continue
+            self.spoken += 1
+            self.events.emit("say", text=text)
+
+    async def _service_loop(self) -> None:
+        """Watchdog pings while healthy, STATUS= every status interval."""
+        service = self.config.service
+        ping_every = self.notifier.watchdog_interval_s if service.watchdog else None
+        tick = min(x for x in (ping_every, service.status_interval_s, 0.5) if x)
+        next_status = self.clock.now()
+        withheld = False
+        while True:
+            now = self.clock.now()
+            healthy, why = self.health(now)
+            if ping_every is not None:
+                if healthy:
+                    self.notifier.watchdog()
+                    if withheld:
+                        log.warning("healthy again: watchdog pings resumed")
+                    withheld = False
+                elif not withheld:
+                    log.error("withholding watchdog pings: %s", why)
+                    self.events.emit("unhealthy", why=why)
+                    withheld = True
+            if now >= next_status:
+                self.notifier.status(self.status_line())
+                next_status = now + service.status_interval_s
+            await self.clock.sleep(tick)
+
+    async def _runtime_limit(self) -> None:
+        await self.clock.sleep(self.config.service.max_runtime_s)
+        self.request_stop(f"max_runtime_s = {self.config.service.max_runtime_s} reached")
+
+    # -- reporting --------------------------------------------------------------
+    def health(self, now: float) -> tuple[bool, str]:
+        """(healthy, why not): the perception worker and the governor must be ticking."""
+        stall = self.config.service.stall_timeout_s
+        if not self.worker.alive(now, stall):
+            return False, f"perception worker stuck for more than {stall} s"
+        if now - self.governor.last_tick > stall:
+            return False, f"motion governor stuck for more than {stall} s"
+        return True, ""
+
+    def status_line(self) -> str:
+        """A one-line summary for STATUS= and the log."""
+        stats = self.worker.stats
+        people = len(self.latest_estimate.people) if self.latest_estimate else 0
+        camera_bad = self.camera.stats.bad_frames + self.bad_frames
+        return (
+            f"camera {self._camera_state}: {self.frames} frames, {self.mailbox.dropped} dropped, "
+            f"{camera_bad} bad | perception {stats.processed} done, "
+            f"{stats.mean_latency_s * 1e3:.1f} ms, {stats.errors} errors | people {people} | "
+            f"motion {self.governor.reason}, {self.governor.sent} commands, "
+            f"{self.governor.errors} errors | said {self.spoken}"
+        )

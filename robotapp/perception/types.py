@@ -1,0 +1,68 @@
+"""What perception hands to the behaviour.
+
+Modelled on SPENCER's tracked-person messages: each person carries an id, a
+position and velocity with covariance on the ground plane of the world
+(odometry) frame, class probabilities, age, and matched / occluded flags.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from drivers.types import DepthFrame, Pose2D
+
+#: Class order used everywhere in the project; index 0 is background.
+CLASSES: tuple[str, ...] = (
+    "background",
+    "pedestrian",
+    "wheelchair",
+    "push_wheelchair",
+    "crutches",
+    "walker",
+)
+
+
+@dataclass(frozen=True)
+class TrackedPerson:
+    """One tracked person.
+
+    position = (x, y) and velocity = (vx, vy) in the world frame (m, m/s) with
+    2x2 covariances; class_probs = p(x_t | c_1:t) over :data:`CLASSES`;
+    age_frames = frames since the track started; is_matched = a detection updated
+    it this frame; is_occluded = predicted only, inside the field of view.
+    """
+
+    track_id: int
+    position: tuple[float, float]
+    position_cov: np.ndarray
+    velocity: tuple[float, float]
+    velocity_cov: np.ndarray
+    class_probs: np.ndarray
+    age_frames: int
+    is_matched: bool
+    is_occluded: bool
+
+    @property
+    def label(self) -> str:
+        """The most probable class."""
+        return CLASSES[int(np.argmax(self.class_probs))]
+
+
+@dataclass(frozen=True)
+class PeopleEstimate:
+    """Perception's output for one frame: the frame's seq, stamp and odometry pose, and
+    the people believed present."""
+
+    seq: int
+    stamp: float
+    odom: Pose2D
+    people: tuple[TrackedPerson, ...] = field(default_factory=tuple)
+
+
+class PerceptionPipeline(Protocol):
+    """Turns one depth frame into a people estimate. Called from one worker thread."""
+
+    def process(self, frame: DepthFrame) -> PeopleEstimate: ...
