@@ -24,7 +24,7 @@ from collections.abc import Awaitable
 from typing import Any
 
 from behaviors.behavior import Behavior
-from behaviors.hold import HoldBehavior
+from behaviors.registry import BEHAVIORS
 from drivers import factory
 from drivers.base import MobileBase
 from drivers.camera import DepthCamera
@@ -36,7 +36,7 @@ from robotapp.config import AppConfig
 from robotapp.events import EventLog
 from robotapp.governor import MotionGovernor
 from robotapp.mailbox import LatestMailbox
-from robotapp.perception.passthrough import PassThroughPipeline
+from robotapp.perception.registry import PIPELINES
 from robotapp.perception.types import PeopleEstimate, PerceptionPipeline
 from robotapp.systemd import Notifier
 from robotapp.worker import PerceptionWorker
@@ -45,9 +45,6 @@ log = logging.getLogger("robotapp")
 
 #: Prompts waiting to be spoken; when the speaker falls this far behind, the oldest is dropped.
 SPEECH_QUEUE_SIZE = 8
-
-PIPELINES = {"passthrough": PassThroughPipeline}
-BEHAVIORS = {"hold": HoldBehavior}
 
 
 def resolve_camera_options(config: AppConfig) -> Any:
@@ -63,11 +60,11 @@ def resolve_camera_options(config: AppConfig) -> Any:
 
 
 def build_pipeline(config: AppConfig) -> PerceptionPipeline:
-    return PIPELINES[config.perception.kind](config.perception.options)
+    return PIPELINES[config.perception.kind][1](config.perception.options)
 
 
 def build_behavior(config: AppConfig) -> Behavior:
-    return BEHAVIORS[config.guidance.kind](config.guidance.options)
+    return BEHAVIORS[config.guidance.kind][1](config.guidance.options)
 
 
 class App:

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from behaviors.hold import HoldConfig
+from behaviors.registry import BEHAVIORS
 from drivers import factory
 from drivers.options import option
 from robotapp.governor import MotionConfig
-from robotapp.perception.passthrough import PassThroughConfig
+from robotapp.perception.registry import PIPELINES
 
 
 class ConfigError(ValueError):
@@ -100,9 +100,13 @@ SECTIONS: dict[str, Section] = {
     "camera": Section("depth camera driver", _kinds(factory.CAMERAS), "playback"),
     "base": Section("mobile base driver", _kinds(factory.BASES), "kinematic"),
     "speech": Section("speaker driver", _kinds(factory.SPEAKERS), "log"),
-    "perception": Section("perception pipeline", {"passthrough": PassThroughConfig}, "passthrough"),
+    "perception": Section(
+        "perception pipeline", {k: cfg for k, (cfg, _) in PIPELINES.items()}, "passthrough"
+    ),
     "tracking": Section("people tracker", plain=TrackingConfig),
-    "guidance": Section("guidance behaviour", {"hold": HoldConfig}, "hold"),
+    "guidance": Section(
+        "guidance behaviour", {k: cfg for k, (cfg, _) in BEHAVIORS.items()}, "hold"
+    ),
     "navigation": Section("navigation goals", plain=NavigationConfig),
     "motion": Section("motion governor", plain=MotionConfig),
     "service": Section("process and systemd", plain=ServiceConfig),

@@ -1,0 +1,48 @@
+"""``[guidance] kind = "constant"``: request one fixed velocity, for bringing up a base.
+
+A commissioning behaviour: on every estimate it requests ``velocity`` (body frame,
+[vx m/s, vy m/s, omega rad/s]) until ``duration_s`` has passed since the first
+estimate, then zero. Everything the governor does still applies (limits, ramps,
+stops on silence, stale perception, bumper, errors and shutdown), so it is also
+the way to watch the whole motion path work on the robot with wheels off the
+ground.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from behaviors.behavior import Decision
+from drivers.options import option
+from drivers.types import ZERO_VELOCITY, BaseState, Velocity
+from robotapp.perception.types import PeopleEstimate
+
+
+@dataclass
+class ConstantConfig:
+    velocity: list[float] = option(
+        [0.1, 0.0, 0.0],
+        "requested body velocity [vx m/s, vy m/s, omega rad/s]",
+        length=3,
+        min=-2.0,
+        max=2.0,
+    )
+    duration_s: float = option(
+        5.0, "request it this long after the first estimate, then zero (0 = forever)", min=0.0
+    )
+
+
+class ConstantBehavior:
+    """Requests ``config.velocity`` for ``config.duration_s``, then zero."""
+
+    def __init__(self, config: ConstantConfig) -> None:
+        self.config = config
+        self._started: float | None = None
+
+    def update(self, estimate: PeopleEstimate, base: BaseState | None, now: float) -> Decision:
+        if self._started is None:
+            self._started = now
+        elapsed = now - self._started
+        if self.config.duration_s and elapsed >= self.config.duration_s:
+            return Decision(velocity=ZERO_VELOCITY, state="done")
+        return Decision(velocity=Velocity(*self.config.velocity), state="driving")

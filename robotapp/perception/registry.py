@@ -1,0 +1,9 @@
+"""The pipelines ``[perception] kind`` can name: kind -> (config dataclass, class)."""
+
+from __future__ import annotations
+
+from robotapp.perception.passthrough import PassThroughConfig, PassThroughPipeline
+
+PIPELINES: dict[str, tuple[type, type]] = {
+    "passthrough": (PassThroughConfig, PassThroughPipeline),
+}
