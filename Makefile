@@ -5,8 +5,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # Debian packages: libusb for open3d, espeak-ng for speech, alsa-utils for aplay,
-# sox to measure the audio the tests write.
-DEB_PACKAGES := libusb-1.0-0 espeak-ng alsa-utils sox
+# sox to measure the audio the tests write, systemd for systemd-analyze (unit file check).
+DEB_PACKAGES := libusb-1.0-0 espeak-ng alsa-utils sox systemd
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: setup system-deps demo test lint clean

@@ -206,7 +206,8 @@ class App:
 
     async def _bounded(self, awaitable: Awaitable[Any], timeout: float, what: str) -> None:
         try:
-            await asyncio.wait_for(awaitable, timeout)
+            async with asyncio.timeout(timeout):  # not wait_for: see governor._within
+                await awaitable
         except TimeoutError:
             log.error("%s did not finish within %.2f s", what, timeout)
         except Exception as exc:

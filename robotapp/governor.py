@@ -20,7 +20,9 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+from collections.abc import Awaitable
 from dataclasses import dataclass
+from typing import TypeVar
 
 from drivers.base import MobileBase
 from drivers.clock import Clock
@@ -28,7 +30,17 @@ from drivers.options import option
 from drivers.types import ZERO_VELOCITY, BaseState, Velocity
 from robotapp.events import EventLog
 
+T = TypeVar("T")
+
 log = logging.getLogger("robotapp.motion")
+
+
+async def _within(awaitable: Awaitable[T], seconds: float) -> T:
+    """``await awaitable`` for at most ``seconds`` (TimeoutError after). asyncio.timeout,
+    not wait_for: Python 3.11's wait_for can swallow a cancellation that arrives as the
+    inner call completes, which would leave the governor's loop uncancellable."""
+    async with asyncio.timeout(seconds):
+        return await awaitable
 
 
 @dataclass
@@ -158,7 +170,7 @@ class MotionGovernor:
         timeout = self.period / 2
         state: BaseState | None = None
         try:
-            state = await asyncio.wait_for(self.base.state(), timeout)
+            state = await _within(self.base.state(), timeout)
             self.last_state = state
             if self._consecutive_errors:  # the base answers again: zeros for recover_s first
                 self._error_until = max(self._error_until, now + self.config.recover_s)
@@ -167,9 +179,7 @@ class MotionGovernor:
         command, reason = self.decide(self.clock.now(), state)
         self._set_reason(reason)
         try:
-            await asyncio.wait_for(
-                self.base.set_velocity(command.vx, command.vy, command.omega), timeout
-            )
+            await _within(self.base.set_velocity(command.vx, command.vy, command.omega), timeout)
         except Exception as exc:
             await self._driver_failed("set_velocity", exc)
             return None
@@ -206,11 +216,11 @@ class MotionGovernor:
             self._task.cancel()
             await asyncio.wait([self._task], timeout=timeout)
         try:
-            await asyncio.wait_for(self.base.set_velocity(0.0, 0.0, 0.0), timeout)
+            await _within(self.base.set_velocity(0.0, 0.0, 0.0), timeout)
         except Exception as exc:
             log.error("could not send zero velocity at shutdown: %s", exc)
             try:
-                await asyncio.wait_for(self.base.stop(), timeout)
+                await _within(self.base.stop(), timeout)
             except Exception as exc2:
                 log.error("base.stop() failed at shutdown too: %s", exc2)
                 return False
@@ -237,7 +247,7 @@ class MotionGovernor:
                 backoff,
             )
         try:
-            await asyncio.wait_for(self.base.stop(), self.period / 2)
+            await _within(self.base.stop(), self.period / 2)
         except Exception as stop_exc:
             log.debug("base.stop() after error failed too: %s", stop_exc)
 

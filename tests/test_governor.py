@@ -169,6 +169,7 @@ async def test_shutdown_sends_zero_last():
         fresh(gov, clock, Velocity(0.3, 0.0, 0.0))
         await asyncio.sleep(0)
     assert await gov.shutdown()
+    assert gov._task is not None and gov._task.done()  # the loop really ended
     count = base.command_count
     assert base.commands[-1][1] == Velocity()
     await asyncio.sleep(0)

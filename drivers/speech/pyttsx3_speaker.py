@@ -38,6 +38,7 @@ utterances as the callers saw them.
 from __future__ import annotations
 
 import asyncio
+import atexit
 import contextlib
 import logging
 import os
@@ -75,6 +76,10 @@ _ENGINES: list[Any] = []
 driver clears espeak's one global synthesis callback, so an old engine collected
 after a new one was made would leave the new one writing empty WAVs. pyttsx3.init
 then hands later speakers the same engine (used by one worker thread at a time)."""
+
+
+# Let the engines go while the interpreter is still whole (their __del__ needs it).
+atexit.register(_ENGINES.clear)
 
 
 def _lasting_engine_factory(init: Callable[[], Any]) -> Callable[[], Any]:
@@ -169,7 +174,8 @@ class Pyttsx3Speaker(Speaker):
         future: Future[None] = Future()
         self._queue.put(_Request(text, now + timeout, future))
         try:
-            await asyncio.wait_for(asyncio.wrap_future(future), timeout)
+            async with asyncio.timeout(timeout):  # not wait_for: 3.11's can lose a cancel
+                await asyncio.wrap_future(future)
         except TimeoutError:
             self.stats.timed_out += 1
             raise TimeoutError(

@@ -1,0 +1,203 @@
+"""The asyncio app in-process: frames through mailbox, worker, behaviour, governor."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+from collections.abc import AsyncIterator
+from pathlib import Path
+
+import numpy as np
+
+from drivers.camera import DepthCamera
+from drivers.clock import MonotonicClock
+from drivers.errors import DriverError
+from drivers.sim.config import KinematicBaseConfig
+from drivers.sim.kinematic_base import SimBase
+from drivers.speech.config import LogSpeakerConfig
+from drivers.speech.log_speaker import LogSpeaker
+from drivers.types import CameraMount, DepthFrame, Intrinsics, Velocity
+from robotapp.app import App
+from robotapp.config import load_config
+from robotapp.perception.types import PeopleEstimate
+from robotapp.systemd import Notifier
+
+ROOT = Path(__file__).resolve().parents[1]
+INTR = Intrinsics(width=32, height=24, fx=30.0, fy=30.0, cx=15.5, cy=11.5)
+
+
+def config(*overrides: str):
+    return load_config(ROOT / "config/dry-run.toml", list(overrides))
+
+
+class ListCamera(DepthCamera):
+    """Yields the given depth arrays (then ends, or fails once with DriverError)."""
+
+    def __init__(
+        self, arrays: list[np.ndarray], fail_after: int | None = None, period: float = 0.0
+    ) -> None:
+        super().__init__()
+        self.arrays = arrays
+        self.fail_after = fail_after
+        self.period = period
+        self.starts = 0
+        self.clock = MonotonicClock()
+
+    async def start(self) -> None:
+        self.starts += 1
+
+    async def stop(self) -> None:
+        pass
+
+    async def frames(self) -> AsyncIterator[DepthFrame]:
+        for seq, depth in enumerate(self.arrays):
+            if self.fail_after is not None and seq == self.fail_after and self.starts == 1:
+                raise DriverError("USB transfer failed")
+            await asyncio.sleep(self.period)
+            yield DepthFrame(seq, self.clock.now(), depth, INTR, CameraMount())
+
+
+def good(n: int) -> list[np.ndarray]:
+    return [np.full((24, 32), 2.0, np.float32) for _ in range(n)]
+
+
+def make_app(camera: DepthCamera, *overrides: str, pipeline=None) -> tuple[App, SimBase]:
+    clock = MonotonicClock()
+    base = SimBase(KinematicBaseConfig(), clock)
+    speaker = LogSpeaker(LogSpeakerConfig(), clock)
+    app = App(
+        config(*overrides),
+        clock=clock,
+        notifier=Notifier({}),
+        camera=camera,
+        base=base,
+        speaker=speaker,
+        pipeline=pipeline,
+    )
+    return app, base
+
+
+async def test_dry_run_on_a_recording_ends_by_itself(small_recording: Path) -> None:
+    app = App(config(f"camera.path={small_recording}", "camera.pace=fast"), notifier=Notifier({}))
+    code = await asyncio.wait_for(app.run(), 30)
+    assert code == 0
+    assert app.stop_reason == "camera stream ended"
+    assert app.frames == 30
+    assert app.worker.stats.processed >= 1
+    assert isinstance(app.speaker, LogSpeaker)
+    assert app.speaker.utterances[0][1].startswith("Hello")
+    assert app.base.commands[-1][1] == Velocity()
+
+
+async def test_bad_frames_from_any_camera_are_dropped_and_counted() -> None:
+    frames = good(3)
+    frames.insert(1, np.full((24, 32), np.nan, np.float32))
+    frames.insert(2, np.zeros((24, 32), np.float32))
+    frames.insert(3, np.ones((10, 10), np.float32))
+    app, _ = make_app(ListCamera(frames, period=0.01))
+    assert await asyncio.wait_for(app.run(), 10) == 0
+    assert app.frames == 3
+    assert app.bad_frames == 3
+
+
+async def test_a_failing_camera_is_restarted_and_the_loop_goes_on() -> None:
+    camera = ListCamera(good(5), fail_after=2, period=0.01)
+    app, _ = make_app(camera, "service.camera_retry_max_s=0.1")
+    assert await asyncio.wait_for(app.run(), 10) == 0
+    assert camera.starts == 2
+    assert app.frames == 2 + 5
+
+
+class Exploding:
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def process(self, frame: DepthFrame) -> PeopleEstimate:
+        self.calls += 1
+        if self.calls % 2:
+            raise RuntimeError("model blew up")
+        return PeopleEstimate(frame.seq, frame.stamp, frame.odom)
+
+
+async def test_a_failing_pipeline_is_counted_and_the_worker_goes_on() -> None:
+    pipeline = Exploding()
+    app, _ = make_app(ListCamera(good(10), period=0.05), pipeline=pipeline)
+    assert await asyncio.wait_for(app.run(), 10) == 0
+    assert app.worker.stats.errors >= 3
+    assert app.worker.stats.processed >= 3
+    assert app.worker.stats.errors + app.worker.stats.processed == pipeline.calls
+
+
+class Stuck:
+    def __init__(self) -> None:
+        self.release = threading.Event()
+
+    def process(self, frame: DepthFrame) -> PeopleEstimate:
+        self.release.wait(10)
+        return PeopleEstimate(frame.seq, frame.stamp, frame.odom)
+
+
+async def test_a_stuck_worker_withholds_the_watchdog_and_the_robot_stops() -> None:
+    pipeline = Stuck()
+    app, base = make_app(
+        ListCamera(good(200), period=0.02),
+        "service.stall_timeout_s=0.3",
+        "guidance.kind=constant",
+        pipeline=pipeline,
+    )
+    task = asyncio.create_task(app.run())
+    try:
+        await asyncio.sleep(0.6)
+        healthy, why = app.health(app.clock.now())
+        assert not healthy and "perception worker" in why
+        assert app.governor.reason in ("silent", "stale_perception")
+        assert base.commands[-1][1] == Velocity()
+        assert app.mailbox.dropped > 0  # frames kept coming, old ones were dropped
+    finally:
+        pipeline.release.set()
+        app.request_stop("test over")
+        assert await asyncio.wait_for(task, 5) == 0
+
+
+async def test_behaviour_drives_the_base_through_the_governor() -> None:
+    app, base = make_app(
+        ListCamera(good(40), period=1 / 15),
+        "guidance.kind=constant",
+        "guidance.velocity=[0.3, 0.0, 0.0]",
+        "guidance.duration_s=0",
+    )
+    assert await asyncio.wait_for(app.run(), 10) == 0
+    speeds = [v.vx for _, v in base.commands]
+    assert max(speeds) > 0.1  # it moved
+    assert max(speeds) <= app.config.motion.max_speed_mps + 1e-9
+    steps = np.diff(speeds)
+    assert steps[:-1].max() <= app.config.motion.max_accel_mps2 / app.config.motion.rate_hz + 1e-9
+    assert speeds[-1] == 0.0  # stopped at the end
+    state = await base.state()
+    assert state.pose.x > 0.05
+
+
+async def test_a_base_that_fails_to_open_gives_exit_1() -> None:
+    class DeadBase(SimBase):
+        async def open(self) -> None:
+            raise DriverError("no answer from 192.0.2.1")
+
+    clock = MonotonicClock()
+    app = App(
+        config(),
+        clock=clock,
+        notifier=Notifier({}),
+        camera=ListCamera(good(2)),
+        base=DeadBase(KinematicBaseConfig(), clock),
+        speaker=LogSpeaker(LogSpeakerConfig(), clock),
+    )
+    assert await app.run() == 1
+
+
+async def test_max_runtime_stops_cleanly(small_recording: Path) -> None:
+    app = App(
+        config(f"camera.path={small_recording}", "camera.loop=true", "service.max_runtime_s=0.5"),
+        notifier=Notifier({}),
+    )
+    assert await asyncio.wait_for(app.run(), 10) == 0
+    assert "max_runtime_s" in app.stop_reason
