@@ -245,19 +245,23 @@ class App:
                     self._camera_state = "ok"
                 self.request_stop("camera stream ended")
                 return
-            except DriverError as exc:
+            except Exception as exc:  # any camera failure: restart it, never end the loop
                 failures += 1
                 delay = min(0.5 * 2 ** (failures - 1), self.config.service.camera_retry_max_s)
                 self._camera_state = "reconnecting"
                 log.error(
-                    "camera failed (%s); restarting in %.1f s (attempt %d)", exc, delay, failures
+                    "camera failed (%s); restarting in %.1f s (attempt %d)",
+                    exc,
+                    delay,
+                    failures,
+                    exc_info=not isinstance(exc, DriverError),  # a bug, not a device: traceback
                 )
                 self.events.emit("camera_failed", error=str(exc), retry_in_s=delay)
                 await self._bounded(self.camera.stop(), 1.0, "camera.stop")
                 await self.clock.sleep(delay)
                 try:
                     await self.camera.start()
-                except DriverError as start_exc:
+                except Exception as start_exc:
                     log.error("camera restart failed: %s", start_exc)
 
     def _from_worker(self, estimate: PeopleEstimate) -> None:
@@ -313,7 +317,7 @@ class App:
             text = await self._speech.get()
             try:
                 await self.speaker.say(text)
-            except (DriverError, TimeoutError, OSError) as exc:
+            except Exception as exc:  # a failing speaker never stops the app
                 log.warning("speech failed for %r: %s", text, exc or type(exc).__name__)
                 self.events.emit("say_failed", text=text, error=str(exc) or type(exc).__name__)
                 continue

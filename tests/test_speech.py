@@ -34,18 +34,6 @@ class StepClock:
         await asyncio.sleep(0)
 
 
-def _espeak_missing() -> str:
-    try:
-        import pyttsx3.drivers._espeak  # noqa: F401 - loads libespeak-ng
-    except Exception as exc:
-        return repr(exc)
-    return ""
-
-
-needs_espeak = pytest.mark.skipif(
-    bool(_espeak_missing()), reason=f"pyttsx3 + espeak-ng needed: {_espeak_missing()}"
-)
-
 SENTENCE = "Please follow me to the elevator, it is just around the corner."  # 12 words
 
 
@@ -146,7 +134,6 @@ async def test_log_speaker_without_record_writes_nothing(tmp_path: Path) -> None
 # ---- pyttsx3 speaker with the real engine --------------------------------
 
 
-@needs_espeak
 async def test_real_engine_writes_one_plausible_wav_per_utterance(tmp_path: Path) -> None:
     config = Pyttsx3SpeakerConfig(play=False, save_dir=str(tmp_path), rate_wpm=150, timeout_s=30)
     speaker = Pyttsx3Speaker(config, StepClock())
@@ -169,7 +156,6 @@ async def test_real_engine_writes_one_plausible_wav_per_utterance(tmp_path: Path
     assert speaker.stats.spoken == 2 and speaker.stats.failed == 0
 
 
-@needs_espeak
 async def test_real_engine_numbering_continues_after_existing_files(tmp_path: Path) -> None:
     write_wav(str(tmp_path / "0041-old.wav"))
     speaker = Pyttsx3Speaker(Pyttsx3SpeakerConfig(play=False, save_dir=str(tmp_path)), StepClock())
@@ -180,7 +166,6 @@ async def test_real_engine_numbering_continues_after_existing_files(tmp_path: Pa
     assert (tmp_path / "0042-next-one.wav").exists()
 
 
-@needs_espeak
 async def test_real_engine_with_working_player(tmp_path: Path) -> None:
     config = Pyttsx3SpeakerConfig(play=True, player="true", save_dir=str(tmp_path), timeout_s=30)
     speaker = Pyttsx3Speaker(config, StepClock())
@@ -192,7 +177,6 @@ async def test_real_engine_with_working_player(tmp_path: Path) -> None:
     assert speaker.stats.spoken == 1
 
 
-@needs_espeak
 async def test_real_engine_failing_player_keeps_wav_and_warns_once(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -211,7 +195,6 @@ async def test_real_engine_failing_player_keeps_wav_and_warns_once(
     assert speaker.stats.spoken == 2
 
 
-@needs_espeak
 async def test_real_engine_failing_player_without_save_dir_fails(tmp_path: Path) -> None:
     config = Pyttsx3SpeakerConfig(play=True, player="false", save_dir="", timeout_s=30)
     speaker = Pyttsx3Speaker(config, StepClock())
