@@ -14,20 +14,7 @@ from drivers.sim.config import KinematicBaseConfig
 from drivers.sim.kinematic_base import SimBase
 from drivers.types import BaseState, Pose2D, Velocity
 from robotapp.governor import MotionConfig, MotionGovernor, limit
-
-
-class ManualClock:
-    """A clock the test moves by hand (sleep advances it)."""
-
-    def __init__(self) -> None:
-        self.t = 100.0
-
-    def now(self) -> float:
-        return self.t
-
-    async def sleep(self, seconds: float) -> None:
-        self.t += max(0.0, seconds)
-        await asyncio.sleep(0)
+from tests.helpers import ManualClock
 
 
 def make(config: MotionConfig | None = None, clock=None):
@@ -39,6 +26,14 @@ def make(config: MotionConfig | None = None, clock=None):
 def fresh(gov: MotionGovernor, clock: ManualClock, v: Velocity) -> None:
     gov.request(v)
     gov.perception_updated(clock.now())
+
+
+async def cruise(gov: MotionGovernor, clock: ManualClock, v: Velocity, ticks: int) -> None:
+    """``ticks`` periods of the behaviour asking for ``v`` with fresh perception."""
+    for _ in range(ticks):
+        fresh(gov, clock, v)
+        await gov.tick()
+        clock.t += gov.period
 
 
 async def test_moves_when_requested_and_fresh_ramping_up():
@@ -58,10 +53,7 @@ async def test_moves_when_requested_and_fresh_ramping_up():
 
 async def test_silence_gives_zero_within_one_period():
     gov, base, clock = make()
-    for _ in range(30):
-        fresh(gov, clock, Velocity(0.3, 0.0, 0.0))
-        await gov.tick()
-        clock.t += gov.period
+    await cruise(gov, clock, Velocity(0.3, 0.0, 0.0), 30)
     assert base.commands[-1][1].vx > 0
     gov.perception_updated(clock.now())  # perception fresh, but the behaviour falls silent
     clock.t += gov.config.command_timeout_s + 1e-3
@@ -73,10 +65,7 @@ async def test_silence_gives_zero_within_one_period():
 
 async def test_stale_perception_gives_zero():
     gov, _base, clock = make()
-    for _ in range(20):
-        fresh(gov, clock, Velocity(0.3, 0.0, 0.2))
-        await gov.tick()
-        clock.t += gov.period
+    await cruise(gov, clock, Velocity(0.3, 0.0, 0.2), 20)
     gov.request(Velocity(0.3, 0.0, 0.2))  # behaviour keeps asking, perception went quiet
     clock.t += gov.config.perception_timeout_s
     gov.request(Velocity(0.3, 0.0, 0.2))
@@ -86,10 +75,7 @@ async def test_stale_perception_gives_zero():
 
 async def test_bumper_gives_zero_on_the_next_command():
     gov, base, clock = make()
-    for _ in range(20):
-        fresh(gov, clock, Velocity(0.4, 0.1, 0.0))
-        await gov.tick()
-        clock.t += gov.period
+    await cruise(gov, clock, Velocity(0.4, 0.1, 0.0), 20)
     base.press_bumper()
     fresh(gov, clock, Velocity(0.4, 0.1, 0.0))
     assert await gov.tick() == Velocity()
@@ -131,10 +117,7 @@ async def test_driver_error_stops_backs_off_and_recovers():
     clock = ManualClock()
     base = FlakyBase(clock)
     gov = MotionGovernor(MotionConfig(), base, clock)
-    for _ in range(10):
-        fresh(gov, clock, Velocity(0.3, 0.0, 0.0))
-        await gov.tick()
-        clock.t += gov.period
+    await cruise(gov, clock, Velocity(0.3, 0.0, 0.0), 10)
     base.broken = True
     calls_before = base.command_count
     attempts = 0

@@ -11,17 +11,7 @@ from hypothesis import strategies as st
 
 from drivers.sim.config import KinematicBaseConfig
 from drivers.sim.kinematic_base import SimBase
-
-
-class Clock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    async def sleep(self, seconds: float) -> None:
-        self.t += seconds
+from tests.helpers import ManualClock as Clock
 
 
 async def drive(

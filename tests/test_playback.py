@@ -13,6 +13,7 @@ import pytest
 
 from drivers.clock import MonotonicClock
 from drivers.errors import DriverError
+from drivers.playback import depth_png
 from drivers.playback import recording as rec
 from drivers.playback.camera import PlaybackCamera
 from drivers.playback.config import PlaybackCameraConfig
@@ -68,7 +69,7 @@ def damaged_recording(tmp_path: Path) -> Path:
     """10 frames; 2 is garbage, 5 has the wrong size, 7 has no reading at all."""
     path = _make(tmp_path / "damaged", depth=lambda k: np.zeros((48, 64)) if k == 7 else _depth(k))
     (path / "depth/000002.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"garbage" * 50)
-    o3d = rec._open3d()
+    o3d = depth_png._open3d()
     small = o3d.geometry.Image(np.full((24, 32), 1000, np.uint16))
     assert o3d.io.write_image(str(path / "depth/000005.png"), small)
     return path

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from drivers.playback import depth_png
 from drivers.playback import recording as rec
 from drivers.playback.recording import RecordingError, RecordingReader, RecordingWriter
 from drivers.types import CameraMount, Intrinsics, Pose2D, depth_problem
@@ -282,7 +283,7 @@ def test_wrong_size_wrong_format_and_missing_png(tmp_path: Path) -> None:
     path = tmp_path / "rec"
     _write(path, frames=4)
     reader = RecordingReader(path)
-    o3d = rec._open3d()
+    o3d = depth_png._open3d()
     o3d.io.write_image(str(reader[0].depth_file), o3d.geometry.Image(np.ones((5, 8), np.uint16)))
     o3d.io.write_image(str(reader[1].depth_file), o3d.geometry.Image(np.ones((6, 8), np.uint8)))
     o3d.io.write_image(str(reader[2].depth_file), o3d.geometry.Image(np.ones((6, 8, 3), np.uint16)))

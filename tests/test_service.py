@@ -14,6 +14,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def dry_run(recording: Path, *overrides: str) -> list[str]:
+    """The command line of a dry run on ``recording`` with ``--set`` overrides."""
+    args = [sys.executable, "-m", "robotapp", "run", "--config", str(ROOT / "config/dry-run.toml")]
+    for override in (f"camera.path={recording}", *overrides):
+        args += ["--set", override]
+    return args
+
+
 def start_app(
     tmp_path: Path, recording: Path, *extra: str
 ) -> tuple[subprocess.Popen, socket.socket]:
@@ -25,23 +33,13 @@ def start_app(
         "NOTIFY_SOCKET": str(tmp_path / "notify.sock"),
         "WATCHDOG_USEC": "400000",  # pings every 0.2 s
     }
-    args = [
-        sys.executable,
-        "-m",
-        "robotapp",
-        "run",
-        "--config",
-        str(ROOT / "config/dry-run.toml"),
-        "--set",
-        f"camera.path={recording}",
-        "--set",
+    args = dry_run(
+        recording,
         "camera.loop=true",
-        "--set",
         f"base.trace={tmp_path / 'commands.jsonl'}",
-        "--set",
         f"logging.event_log={tmp_path / 'events.jsonl'}",
         *extra,
-    ]
+    )
     proc = subprocess.Popen(
         args, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
@@ -76,11 +74,8 @@ def test_notify_lifecycle_watchdog_and_sigterm(tmp_path: Path, small_recording: 
     proc, sock = start_app(
         tmp_path,
         small_recording,
-        "--set",
         "guidance.kind=constant",
-        "--set",
         "guidance.velocity=[0.3, 0.0, 0.2]",
-        "--set",
         "guidance.duration_s=0",
     )
     try:
@@ -129,18 +124,7 @@ def test_sigint_also_stops_cleanly(tmp_path: Path, small_recording: Path) -> Non
 
 def test_dry_run_ends_by_itself_with_exit_0(tmp_path: Path, small_recording: Path) -> None:
     result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "robotapp",
-            "run",
-            "--config",
-            str(ROOT / "config/dry-run.toml"),
-            "--set",
-            f"camera.path={small_recording}",
-            "--set",
-            "camera.pace=fast",
-        ],
+        dry_run(small_recording, "camera.pace=fast"),
         cwd=ROOT,
         capture_output=True,
         text=True,
