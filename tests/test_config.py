@@ -8,6 +8,8 @@ import tomllib
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from robotapp.config import ConfigError, load_config, parse_override, render_config
 
@@ -130,3 +132,19 @@ def test_render_round_trips(tmp_path: Path) -> None:
     config = load_config(DRY_RUN, ["guidance.kind=constant", "guidance.velocity=[0.2, 0, 0]"])
     again = write(tmp_path, render_config(config))
     assert load_config(again).guidance == config.guidance
+
+
+scalars = st.one_of(
+    st.booleans(),
+    st.integers(-(2**40), 2**40),
+    st.floats(allow_nan=False, allow_infinity=False, width=32),
+    st.text(alphabet=st.characters(codec="utf-8", exclude_categories=("Cs", "Cc")), max_size=20),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(value=st.one_of(scalars, st.lists(st.floats(-1e6, 1e6, width=32), max_size=4)))
+def test_override_values_round_trip_through_the_printed_form(value) -> None:
+    from robotapp.config import _fmt
+
+    assert parse_override(f"motion.rate_hz={_fmt(value)}")[2] == value

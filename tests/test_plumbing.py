@@ -95,3 +95,16 @@ def test_notifier_abstract_socket_and_no_op_outside_systemd() -> None:
     assert not quiet.enabled and not quiet.ready() and quiet.watchdog_interval_s is None
     other_pid = Notifier({"NOTIFY_SOCKET": "/x", "WATCHDOG_USEC": "1000", "WATCHDOG_PID": "1"})
     assert other_pid.watchdog_interval_s is None  # the pings are for another process
+
+
+def test_factory_names_unknown_kinds_and_missing_dependencies() -> None:
+    import pytest
+
+    from drivers import factory
+    from drivers.errors import DriverUnavailable
+
+    with pytest.raises(DriverUnavailable, match=r"unknown camera kind 'kinect9'.*playback"):
+        factory.make_camera("kinect9", None, MonotonicClock())
+    missing = factory.DriverKind(object, "drivers.no_such_driver:Thing", "test")
+    with pytest.raises(DriverUnavailable, match=r"no_such_driver.*make setup"):
+        missing.load()

@@ -1,0 +1,69 @@
+"""The layering of DESIGN.md, checked on the source: each layer imports only those below it."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def imports_of(folder: str) -> dict[str, set[str]]:
+    """file -> the top-level-qualified modules it imports."""
+    found: dict[str, set[str]] = {}
+    for path in sorted((ROOT / folder).rglob("*.py")):
+        names: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module)
+        found[str(path.relative_to(ROOT))] = names
+    return found
+
+
+def offenders(folder: str, forbidden: tuple[str, ...]) -> list[str]:
+    return [
+        f"{file} imports {name}"
+        for file, names in imports_of(folder).items()
+        for name in sorted(names)
+        if any(name == f or name.startswith(f + ".") for f in forbidden)
+    ]
+
+
+def test_drivers_import_nothing_above_them() -> None:
+    assert offenders("drivers", ("robotapp", "behaviors")) == []
+
+
+def test_perception_has_no_asyncio_files_sockets_or_clocks() -> None:
+    forbidden = (
+        "asyncio",
+        "socket",
+        "robotapp.app",
+        "robotapp.cli",
+        "behaviors",
+        "time",
+        "drivers.clock",
+        "drivers.factory",
+        "threading",
+    )
+    assert offenders("robotapp/perception", forbidden) == []
+
+
+def test_behaviours_do_not_touch_drivers_internals_or_the_composition() -> None:
+    forbidden = (
+        "drivers.factory",
+        "drivers.playback",
+        "drivers.sim",
+        "drivers.speech",
+        "robotapp.app",
+        "robotapp.cli",
+        "robotapp.config",
+        "asyncio",
+        "socket",
+    )
+    assert offenders("behaviors", forbidden) == []
+
+
+def test_tools_do_not_import_the_live_loop() -> None:
+    assert offenders("robotapp/datasets", ("robotapp.app", "robotapp.cli", "behaviors")) == []
