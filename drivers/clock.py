@@ -1,14 +1,16 @@
 """The clock: the only source of time for drivers, perception stamps and the app.
 
-On the robot it is the monotonic clock; the simulator (a later issue) supplies a
-virtual clock with the same interface so closed-loop runs are faster than real
+On the robot it is the monotonic clock; closed-loop simulation uses the
+:class:`VirtualClock`, with the same interface, so its runs are faster than real
 time and repeatable.
 """
 
 from __future__ import annotations
 
 import asyncio
+import heapq
 import time
+from collections.abc import Callable
 from typing import Protocol
 
 
@@ -28,3 +30,63 @@ class MonotonicClock:
 
     async def sleep(self, seconds: float) -> None:
         await asyncio.sleep(max(0.0, seconds))
+
+
+class VirtualClock:
+    """Virtual time for closed-loop simulation: faster than real time, same every run.
+
+    ``now()`` is virtual seconds. ``sleep(dt)`` parks the caller until virtual time
+    reaches now + dt. The advancer task (:meth:`run`, started by the app) moves time
+    forward only when the program has nothing left to do at the current instant:
+    it lets every runnable task run (``settle_yields`` passes of the event loop),
+    waits in real time while any registered busy check is true (a frame being
+    rendered or perceived in a worker thread), and then jumps to the earliest
+    pending wake-up and releases every sleeper due at that instant, in the order
+    they went to sleep. So a closed-loop run takes as long as its computation, not
+    as long as its virtual duration, and gives the same decisions every run.
+    """
+
+    def __init__(self, start: float = 0.0, settle_yields: int = 20) -> None:
+        self._t = float(start)
+        self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
+        self._order = 0
+        self._busy: list[Callable[[], bool]] = []
+        self.settle_yields = settle_yields
+
+    def now(self) -> float:
+        return self._t
+
+    async def sleep(self, seconds: float) -> None:
+        future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._order += 1
+        heapq.heappush(self._sleepers, (self._t + max(0.0, seconds), self._order, future))
+        await future
+
+    def add_busy_check(self, check: Callable[[], bool]) -> None:
+        """Hold virtual time while ``check()`` is true (work running outside the loop)."""
+        self._busy.append(check)
+
+    async def _settle(self) -> None:
+        while True:
+            for _ in range(self.settle_yields):
+                await asyncio.sleep(0)
+            if not any(check() for check in self._busy):
+                return
+            while any(check() for check in self._busy):
+                await asyncio.sleep(0.0002)  # real time: the worker thread is computing
+
+    async def run(self) -> None:
+        """Advance virtual time forever (cancel to stop)."""
+        while True:
+            await self._settle()
+            while self._sleepers and self._sleepers[0][2].done():  # cancelled sleepers
+                heapq.heappop(self._sleepers)
+            if not self._sleepers:
+                await asyncio.sleep(0.001)  # nothing scheduled on the clock: real wait
+                continue
+            due = self._sleepers[0][0]
+            self._t = max(self._t, due)
+            while self._sleepers and self._sleepers[0][0] <= self._t:
+                _, _, future = heapq.heappop(self._sleepers)
+                if not future.done():
+                    future.set_result(None)

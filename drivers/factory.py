@@ -17,7 +17,7 @@ from drivers.camera import DepthCamera
 from drivers.clock import Clock
 from drivers.errors import DriverUnavailable
 from drivers.playback.config import PlaybackCameraConfig
-from drivers.sim.config import KinematicBaseConfig
+from drivers.sim.config import KinematicBaseConfig, SimBaseConfig, SimCameraConfig
 from drivers.speaker import Speaker
 from drivers.speech.config import LogSpeakerConfig, Pyttsx3SpeakerConfig
 
@@ -29,6 +29,7 @@ class DriverKind:
     config: type
     target: str  # "module:Class"
     summary: str
+    world: bool = False  # part of the closed-loop world: built by make_sim_world, not alone
 
     def load(self) -> type:
         module_name, _, class_name = self.target.partition(":")
@@ -48,6 +49,12 @@ CAMERAS: dict[str, DriverKind] = {
         "drivers.playback.camera:PlaybackCamera",
         "replays a recording folder (docs/recording-format.md)",
     ),
+    "sim": DriverKind(
+        SimCameraConfig,
+        "drivers.sim.world:SimCamera",
+        "renders the closed-loop simulated world of a scenario from the simulated robot",
+        world=True,
+    ),
 }
 
 BASES: dict[str, DriverKind] = {
@@ -55,6 +62,12 @@ BASES: dict[str, DriverKind] = {
         KinematicBaseConfig,
         "drivers.sim.kinematic_base:SimBase",
         "simulated holonomic base with velocity and acceleration limits and odometry",
+    ),
+    "sim": DriverKind(
+        SimBaseConfig,
+        "drivers.sim.world:SimWorldBase",
+        "the robot of the closed-loop simulated world (moves the sim camera's view)",
+        world=True,
     ),
 }
 
@@ -77,6 +90,11 @@ def _build(registry: dict[str, DriverKind], what: str, kind: str, *args: Any) ->
         raise DriverUnavailable(
             f"unknown {what} kind {kind!r}; known: {', '.join(sorted(registry))}"
         ) from None
+    if entry.world:
+        raise DriverUnavailable(
+            f"{what} kind {kind!r} is part of the simulated world: build camera and base "
+            "together with make_sim_world()"
+        )
     return entry.load()(*args)
 
 
@@ -93,3 +111,11 @@ def make_base(kind: str, config: Any, clock: Clock) -> MobileBase:
 def make_speaker(kind: str, config: Any, clock: Clock) -> Speaker:
     """The speaker of this kind, built from its config dataclass."""
     return _build(SPEAKERS, "speech", kind, config, clock)
+
+
+def make_sim_world(camera_config: Any, base_config: Any, clock: Clock) -> tuple[Any, Any]:
+    """The camera and the base of one closed-loop simulated world (kinds "sim")."""
+    from drivers.sim.world import SimWorld
+
+    world = SimWorld.from_file(camera_config.scenario, base_config, clock)
+    return world.camera, world.base

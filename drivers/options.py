@@ -22,14 +22,17 @@ def option(
     choices: tuple[Any, ...] | None = None,
     path: str | None = None,
     length: int | None = None,
+    required: bool = False,
 ) -> Any:
     """A dataclass field with validation metadata.
 
     min/max bound numbers (inclusive unless ``min_exclusive``), and every element
     of a list; ``choices`` lists the allowed values; ``path`` is ``"file"`` or
     ``"dir"`` for a path that must exist when not empty (relative paths are taken
-    from the config file's folder), or ``"out"`` for one that will be written
-    (its parent folder must exist or be creatable); ``length`` fixes a list's length.
+    from the config file's folder), or ``"out"`` for one that will be written (only
+    resolved: its folder is created when it is written); ``length`` fixes a list's
+    length; ``required`` options must be given (their default is only what
+    ``check-config`` shows).
     """
     meta = {
         "doc": doc,
@@ -39,6 +42,7 @@ def option(
         "choices": choices,
         "path": path,
         "length": length,
+        "required": required,
     }
     if isinstance(default, list):
         value = list(default)

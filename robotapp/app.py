@@ -20,6 +20,7 @@ import dataclasses
 import logging
 import signal
 import threading
+import time
 from collections.abc import Awaitable
 from typing import Any
 
@@ -28,7 +29,7 @@ from behaviors.registry import BEHAVIORS
 from drivers import factory
 from drivers.base import MobileBase
 from drivers.camera import DepthCamera
-from drivers.clock import Clock, MonotonicClock
+from drivers.clock import Clock, MonotonicClock, VirtualClock
 from drivers.errors import DriverError
 from drivers.speaker import Speaker
 from drivers.types import DepthFrame, depth_problem
@@ -59,6 +60,11 @@ def resolve_camera_options(config: AppConfig) -> Any:
     return options
 
 
+def make_clock(config: AppConfig) -> Clock:
+    """The clock ``[service] clock`` names (virtual only for the simulated world)."""
+    return VirtualClock() if config.service.clock == "virtual" else MonotonicClock()
+
+
 def build_pipeline(config: AppConfig) -> PerceptionPipeline:
     return PIPELINES[config.perception.kind][1](config.perception.options)
 
@@ -83,9 +89,13 @@ class App:
         behavior: Behavior | None = None,
     ) -> None:
         self.config = config
-        self.clock = clock or MonotonicClock()
+        self.clock = clock or make_clock(config)
         self.notifier = notifier or Notifier()
         self.events = EventLog(config.logging.event_log or None, self.clock)
+        if config.camera.kind == "sim" and camera is None and base is None:
+            camera, base = factory.make_sim_world(
+                config.camera.options, config.base.options, self.clock
+            )
         self.camera = camera or factory.make_camera(
             config.camera.kind, resolve_camera_options(config), self.clock
         )
@@ -97,7 +107,7 @@ class App:
         self.governor = MotionGovernor(config.motion, self.base, self.clock, self.events)
         self.mailbox: LatestMailbox[DepthFrame] = LatestMailbox()
         self.worker = PerceptionWorker(
-            pipeline or build_pipeline(config), self.mailbox, self._from_worker, self.clock
+            pipeline or build_pipeline(config), self.mailbox, self._from_worker
         )
         self.latest_estimate: PeopleEstimate | None = None
         self.behavior_state = ""
@@ -128,6 +138,10 @@ class App:
         """Run until stopped; returns the exit code."""
         self._loop = asyncio.get_running_loop()
         self._install_signal_handlers()
+        advancer = None
+        if isinstance(self.clock, VirtualClock):  # time moves once perception is done too
+            self.clock.add_busy_check(lambda: self.mailbox.full or self.worker.busy)
+            advancer = asyncio.create_task(self.clock.run(), name="virtual-clock")
         try:
             await self.base.open()
             await self.camera.start()
@@ -135,6 +149,8 @@ class App:
             log.error("drivers failed to start: %s", exc)
             self.events.emit("start_failed", error=str(exc))
             await self._close_drivers()
+            if advancer is not None:
+                advancer.cancel()
             return 1
         self._camera_state = "ok"
         self.worker.start()
@@ -147,6 +163,8 @@ class App:
         ]
         if self.config.service.max_runtime_s > 0:
             tasks.append(asyncio.create_task(self._runtime_limit(), name="runtime-limit"))
+        if advancer is not None:
+            tasks.append(advancer)
         assert self.governor._task is not None
         watched = [*tasks, self.governor._task]
         self.notifier.ready()
@@ -333,7 +351,7 @@ class App:
         withheld = False
         while True:
             now = self.clock.now()
-            healthy, why = self.health(now)
+            healthy, why = self.health()
             if ping_every is not None:
                 if healthy:
                     self.notifier.watchdog()
@@ -354,12 +372,13 @@ class App:
         self.request_stop(f"max_runtime_s = {self.config.service.max_runtime_s} reached")
 
     # -- reporting --------------------------------------------------------------
-    def health(self, now: float) -> tuple[bool, str]:
-        """(healthy, why not): the perception worker and the governor must be ticking."""
+    def health(self) -> tuple[bool, str]:
+        """(healthy, why not): the perception worker and the governor must be ticking, in
+        real time (the watchdog's), whatever the app's clock."""
         stall = self.config.service.stall_timeout_s
-        if not self.worker.alive(now, stall):
+        if not self.worker.alive(stall):
             return False, f"perception worker stuck for more than {stall} s"
-        if now - self.governor.last_tick > stall:
+        if time.monotonic() - self.governor.alive_at > stall:
             return False, f"motion governor stuck for more than {stall} s"
         return True, ""
 

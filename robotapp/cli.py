@@ -10,6 +10,8 @@ import asyncio
 import logging
 import os
 import sys
+import time
+from pathlib import Path
 
 from robotapp import __version__
 from robotapp.config import AppConfig, ConfigError, load_config, render_config
@@ -54,6 +56,61 @@ def _parser() -> argparse.ArgumentParser:
     add_config_args(run, positional=False)
     check = sub.add_parser("check-config", help="validate a configuration and print it resolved")
     add_config_args(check, positional=True)
+
+    simulate = sub.add_parser(
+        "simulate", help="run the app closed loop in a scenario's simulated world (virtual time)"
+    )
+    simulate.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
+    simulate.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="configuration (default: config/sim.toml of this checkout)",
+    )
+    simulate.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        dest="overrides",
+        help="override one option (repeatable)",
+    )
+    simulate.add_argument(
+        "--realtime", action="store_true", help="run on the real clock instead of virtual time"
+    )
+
+    synth = sub.add_parser("synth", help="render a scenario open loop into a recording")
+    synth.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
+    synth.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (new)")
+    synth.add_argument(
+        "--format",
+        choices=("recording", "mobilityaids"),
+        default="recording",
+        help="the project's recording format (default) or the MobilityAids layout",
+    )
+
+    dataset = sub.add_parser("dataset", help="dataset tools")
+    dataset_sub = dataset.add_subparsers(
+        dest="dataset_command", metavar="COMMAND", parser_class=_Parser, required=True
+    )
+    dsynth = dataset_sub.add_parser("synth", help="random scenes into train/val/test splits")
+    dsynth.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    dsynth.add_argument("--frames", required=True, type=int, metavar="N", help="frames in all")
+    dsynth.add_argument("--seed", type=int, default=0, metavar="S", help="dataset seed")
+    dsynth.add_argument("--workers", type=int, default=1, metavar="K", help="processes")
+    dsynth.add_argument(
+        "--frames-per-scene",
+        type=int,
+        default=10,
+        metavar="F",
+        help="frames per random scene (5 frames/s)",
+    )
+    dsynth.add_argument(
+        "--format",
+        choices=("mobilityaids", "recording"),
+        default="mobilityaids",
+        help="MobilityAids layout (default) or recordings",
+    )
     return parser
 
 
@@ -76,11 +133,15 @@ def _load(path: str, overrides: list[str]) -> AppConfig | None:
 
 
 def _run(config: AppConfig) -> int:
+    from drivers.sim.scenario import ScenarioError
     from robotapp.app import App  # imports the drivers: only when running
 
     setup_logging(config.logging.level)
     try:
         app = App(config)
+    except ScenarioError as exc:
+        print(f"robotapp: scenario error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except ConfigError as exc:
         print(f"robotapp: configuration error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -90,11 +151,86 @@ def _run(config: AppConfig) -> int:
     return asyncio.run(app.run())
 
 
+def _synth(args: argparse.Namespace) -> int:
+    from drivers.sim.scenario import ScenarioError, load_scenario
+    from robotapp.datasets.synth import MobilityAidsSink, RecordingSink, synthesise
+    from robotapp.progress import Progress
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"robotapp: scenario error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()):
+        print(f"robotapp: error: {out} exists and is not empty", file=sys.stderr)
+        return EXIT_USAGE
+    sink = (
+        MobilityAidsSink(out, scenario)
+        if args.format == "mobilityaids"
+        else RecordingSink(out, scenario)
+    )
+    stats = synthesise(scenario, sink, Progress(f"synth {scenario.name}").update)
+    print(
+        f"{out}: {stats.frames} frames of {scenario.name!r} in {stats.seconds:.1f} s "
+        f"({stats.fps:.1f} frames/s, rendering {1e3 * stats.render_s / max(stats.frames, 1):.0f}"
+        " ms/frame)"
+    )
+    return EXIT_OK
+
+
+def _dataset_synth(args: argparse.Namespace) -> int:
+    from robotapp.datasets.dataset_synth import synth_dataset
+    from robotapp.progress import Progress
+
+    if args.frames < 1 or args.workers < 1 or args.frames_per_scene < 1:
+        print(
+            "robotapp: error: --frames, --workers and --frames-per-scene must be >= 1",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    manifest = synth_dataset(
+        Path(args.out),
+        args.frames,
+        args.seed,
+        args.workers,
+        args.frames_per_scene,
+        args.format,
+        Progress("dataset synth").update,
+    )
+    splits = manifest["splits"]
+    assert isinstance(splits, dict)
+    summary = ", ".join(f"{name} {split['frames']}" for name, split in splits.items())
+    print(f"{args.out}: {manifest['frames']} frames in {manifest['seconds']} s ({summary})")
+    return EXIT_OK
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    config_path = args.config or str(Path(__file__).resolve().parents[1] / "config" / "sim.toml")
+    scenario = Path(args.scenario).resolve()
+    overrides = [f"camera.scenario={scenario}", *args.overrides]
+    if args.realtime:
+        overrides.append("service.clock=monotonic")
+    config = _load(config_path, overrides)
+    if config is None:
+        return EXIT_USAGE
+    started = time.perf_counter()
+    code = _run(config)
+    print(f"simulated {scenario.name} in {time.perf_counter() - started:.1f} s of real time")
+    return code
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.command is None:
         _parser().print_help()
         return EXIT_USAGE
+    if args.command == "synth":
+        return _synth(args)
+    if args.command == "dataset":
+        return _dataset_synth(args)
+    if args.command == "simulate":
+        return _simulate(args)
     config = _load(args.config, args.overrides)
     if config is None:
         return EXIT_USAGE

@@ -10,7 +10,8 @@ before anything starts. Any problem raises :class:`ConfigError` whose message
 names the file (or the ``--set`` argument), the section and key, the bad value
 and what is allowed; the CLI prints it and exits with status 2.
 
-Relative paths are taken from the folder of the config file. An empty
+Relative paths are taken from the folder of the config file (from the current
+folder for a ``--set`` value). An empty
 ``[camera] path`` of the playback camera means the built-in sample recording.
 """
 
@@ -68,6 +69,12 @@ class ServiceConfig:
     )
     camera_retry_max_s: float = option(
         5.0, "longest wait between camera restarts after a camera failure", min=0.1, max=300.0
+    )
+    clock: str = option(
+        "monotonic",
+        "'monotonic' (real time) or 'virtual' (closed-loop simulation only: as fast as the "
+        "computation allows, same decisions every run)",
+        choices=("monotonic", "virtual"),
     )
 
 
@@ -237,7 +244,12 @@ def _options_of(cls: type) -> dict[str, dataclasses.Field[Any]]:
 
 
 def _build(
-    cls: type, section: str, values: dict[str, tuple[Any, str]], base_dir: Path, label: str
+    cls: type,
+    section: str,
+    values: dict[str, tuple[Any, str]],
+    base_dir: Path,
+    label: str,
+    source: Path,
 ) -> Any:
     """An instance of ``cls`` from ``values`` (key -> (value, where it came from))."""
     fields = _options_of(cls)
@@ -250,10 +262,17 @@ def _build(
                 f"{where}: [{section}] unknown key {key!r} (= {_fmt(value)}){label}; "
                 f"allowed keys: {allowed}"
             )
-        converted, problem = _check_value(value, hints[key], dict(fields[key].metadata), base_dir)
+        # a path typed on the command line is taken from where it was typed
+        folder = Path.cwd() if where.startswith("--set ") else base_dir
+        converted, problem = _check_value(value, hints[key], dict(fields[key].metadata), folder)
         if problem:
             raise ConfigError(f"{where}: [{section}] {key} = {_fmt(value)} {problem}")
         kwargs[key] = converted
+    for name, f in fields.items():
+        if name not in kwargs and f.metadata.get("required"):
+            raise ConfigError(
+                f"{source}: [{section}] {name} is required{label}: {f.metadata['doc']}"
+            )
     # defaults that are relative paths are resolved the same way as given values
     for name, f in fields.items():
         if name not in kwargs and f.metadata.get("path") and f.default not in ("", None):
@@ -261,9 +280,11 @@ def _build(
     return cls(**kwargs)
 
 
-def _section(name: str, spec: Section, raw: dict[str, tuple[Any, str]], base_dir: Path) -> Any:
+def _section(
+    name: str, spec: Section, raw: dict[str, tuple[Any, str]], base_dir: Path, source: Path
+) -> Any:
     if spec.plain is not None:
-        return _build(spec.plain, name, raw, base_dir, "")
+        return _build(spec.plain, name, raw, base_dir, "", source)
     assert spec.kinds is not None and spec.default_kind is not None
     kind_value, where = raw.pop("kind", (spec.default_kind, "default"))
     if kind_value not in spec.kinds:
@@ -271,7 +292,9 @@ def _section(name: str, spec: Section, raw: dict[str, tuple[Any, str]], base_dir
             f"{where}: [{name}] kind = {_fmt(kind_value)} is not a known {spec.doc}; "
             f"allowed: {', '.join(_fmt(k) for k in spec.kinds)}"
         )
-    options = _build(spec.kinds[kind_value], name, raw, base_dir, f" for kind {kind_value!r}")
+    options = _build(
+        spec.kinds[kind_value], name, raw, base_dir, f" for kind {kind_value!r}", source
+    )
     return Choice(kind_value, options)
 
 
@@ -332,8 +355,29 @@ def config_from_dict(
             )
         raw[section][key] = (value, f"--set {text}")
     base_dir = path.parent.resolve()
-    built = {name: _section(name, spec, raw[name], base_dir) for name, spec in SECTIONS.items()}
-    return AppConfig(source=path, **built)
+    built = {
+        name: _section(name, spec, raw[name], base_dir, path) for name, spec in SECTIONS.items()
+    }
+    config = AppConfig(source=path, **built)
+    _check_combination(config)
+    return config
+
+
+def _check_combination(config: AppConfig) -> None:
+    """Rules across sections: the simulated world's camera and base come together, and
+    virtual time is only for that world (never for hardware)."""
+    where = str(config.source)
+    cam_sim, base_sim = config.camera.kind == "sim", config.base.kind == "sim"
+    if cam_sim != base_sim:
+        raise ConfigError(
+            f"{where}: [camera] kind = {_fmt(config.camera.kind)} with [base] kind = "
+            f'{_fmt(config.base.kind)}: the simulated world needs both kinds "sim"'
+        )
+    if config.service.clock == "virtual" and not cam_sim:
+        raise ConfigError(
+            f'{where}: [service] clock = "virtual" is only allowed with [camera] and [base] '
+            'kind = "sim" (virtual time must never drive real hardware)'
+        )
 
 
 # -- printing ----------------------------------------------------------------------

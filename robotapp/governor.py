@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import time
 from collections.abc import Awaitable
 from dataclasses import dataclass
 from typing import TypeVar
@@ -125,6 +126,7 @@ class MotionGovernor:
         self.reason = "starting"
         self.last_state: BaseState | None = None
         self.last_tick = clock.now()
+        self.alive_at = time.monotonic()  # real time of the last tick, for the watchdog
         self.sent = 0
         self.errors = 0
         self.overruns = 0
@@ -165,6 +167,7 @@ class MotionGovernor:
         while backing off after driver errors."""
         now = self.clock.now()
         self.last_tick = now
+        self.alive_at = time.monotonic()
         if now < self._next_try:
             return None
         timeout = self.period / 2

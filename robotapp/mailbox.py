@@ -54,5 +54,10 @@ class LatestMailbox(Generic[T]):
             self._cond.notify_all()
 
     @property
+    def full(self) -> bool:
+        """An item is waiting to be taken."""
+        return self._full
+
+    @property
     def closed(self) -> bool:
         return self._closed

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from drivers.clock import Clock
 from drivers.types import DepthFrame
 from robotapp.mailbox import LatestMailbox
 from robotapp.perception.types import PeopleEstimate, PerceptionPipeline
@@ -43,26 +43,26 @@ class PerceptionWorker:
         pipeline: PerceptionPipeline,
         mailbox: LatestMailbox[DepthFrame],
         on_result: Callable[[PeopleEstimate], None],
-        clock: Clock,
         idle_wake_s: float = 0.2,
     ) -> None:
         self.pipeline = pipeline
         self.mailbox = mailbox
         self.on_result = on_result
-        self.clock = clock
         self.idle_wake_s = idle_wake_s
         self.stats = WorkerStats()
-        self.heartbeat = clock.now()
+        self.heartbeat = time.monotonic()  # liveness is real time, as systemd's watchdog is
+        self.busy = False  # a frame taken and not yet handed on (a virtual clock waits for it)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="perception", daemon=True)
 
     def start(self) -> None:
-        self.heartbeat = self.clock.now()
+        self.heartbeat = time.monotonic()
         self._thread.start()
 
-    def alive(self, now: float, stall_s: float) -> bool:
-        """True while the thread runs and its heartbeat is younger than ``stall_s``."""
-        return self._thread.is_alive() and now - self.heartbeat < stall_s
+    def alive(self, stall_s: float) -> bool:
+        """True while the thread runs and its heartbeat is younger than ``stall_s`` real
+        seconds (time.monotonic: liveness is real time, whatever the app's clock)."""
+        return self._thread.is_alive() and time.monotonic() - self.heartbeat < stall_s
 
     def stop(self, timeout: float = 0.5) -> bool:
         """Ask the thread to end and wait up to ``timeout`` s; True if it ended."""
@@ -74,26 +74,34 @@ class PerceptionWorker:
 
     def _run(self) -> None:
         while not self._stop.is_set():
-            self.heartbeat = self.clock.now()
+            self.heartbeat = time.monotonic()
             frame = self.mailbox.take(timeout=self.idle_wake_s)
             if frame is None:
                 if self.mailbox.closed:
                     break
                 continue
-            started = self.clock.now()
+            self.busy = True
             try:
-                estimate = self.pipeline.process(frame)
-            except Exception:
-                self.stats.errors += 1
-                if self.stats.errors <= 3 or self.stats.errors % 100 == 0:
-                    log.exception(
-                        "perception failed on frame %d (%d failures so far); frame dropped",
-                        frame.seq,
-                        self.stats.errors,
-                    )
-                continue
-            latency = self.clock.now() - started
-            self.stats.processed += 1
-            self.stats.last_latency_s = latency
-            self.stats.total_latency_s += latency
-            self.on_result(estimate)
+                self._process(frame)
+            finally:
+                self.busy = False
+
+    def _process(self, frame: DepthFrame) -> None:
+        """Run the pipeline on one frame and hand the estimate on; failures are counted."""
+        started = time.perf_counter()  # compute cost, real time even under a virtual clock
+        try:
+            estimate = self.pipeline.process(frame)
+        except Exception:
+            self.stats.errors += 1
+            if self.stats.errors <= 3 or self.stats.errors % 100 == 0:
+                log.exception(
+                    "perception failed on frame %d (%d failures so far); frame dropped",
+                    frame.seq,
+                    self.stats.errors,
+                )
+            return
+        latency = time.perf_counter() - started
+        self.stats.processed += 1
+        self.stats.last_latency_s = latency
+        self.stats.total_latency_s += latency
+        self.on_result(estimate)

@@ -148,7 +148,7 @@ async def test_a_stuck_worker_withholds_the_watchdog_and_the_robot_stops() -> No
     task = asyncio.create_task(app.run())
     try:
         await asyncio.sleep(0.6)
-        healthy, why = app.health(app.clock.now())
+        healthy, why = app.health()
         assert not healthy and "perception worker" in why
         assert app.governor.reason in ("silent", "stale_perception")
         assert base.commands[-1][1] == Velocity()

@@ -53,18 +53,18 @@ def test_worker_processes_frames_in_its_own_thread_and_beats() -> None:
         threads.add(threading.current_thread().name)
         results.append(estimate)
 
-    worker = PerceptionWorker(PassThroughPipeline(), box, on_result, clock, idle_wake_s=0.05)
+    worker = PerceptionWorker(PassThroughPipeline(), box, on_result, idle_wake_s=0.05)
     worker.start()
     intr = Intrinsics(8, 6, 5.0, 5.0, 3.5, 2.5)
     for seq in range(3):
         box.put(DepthFrame(seq, clock.now(), np.ones((6, 8), np.float32), intr, CameraMount()))
         time.sleep(0.05)
     time.sleep(0.2)
-    assert worker.alive(clock.now(), stall_s=0.5)  # idle but beating
+    assert worker.alive(stall_s=0.5)  # idle but beating
     assert [r.seq for r in results] == [0, 1, 2]
     assert threads == {"perception"}
     assert worker.stop(1.0)
-    assert not worker.alive(clock.now(), stall_s=0.5)
+    assert not worker.alive(stall_s=0.5)
 
 
 def test_notifier_sends_datagrams_and_reads_the_watchdog_interval(tmp_path: Path) -> None:

@@ -1,4 +1,6 @@
-"""Configuration of the simulated kinematic base (``[base] kind = "kinematic"``)."""
+"""Configuration of the simulated devices: the kinematic base (``[base] kind =
+"kinematic"``) and the closed-loop world (``[camera] kind = "sim"`` with
+``[base] kind = "sim"``)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,9 @@ from drivers.options import option
 
 
 @dataclass
-class KinematicBaseConfig:
+class BaseLimitsConfig:
+    """The simulated base's physical limits, shared by both simulated bases."""
+
     max_speed_mps: float = option(
         0.8,
         "speed limit of each of vx, vy (the Robotino drive daemon's default)",
@@ -32,9 +36,30 @@ class KinematicBaseConfig:
         max=5.0,
         min_exclusive=True,
     )
+    trace: str = option(
+        "", "JSON-lines file receiving every velocity command (empty = none)", path="out"
+    )
+
+
+@dataclass
+class KinematicBaseConfig(BaseLimitsConfig):
+    """``[base] kind = "kinematic"``: a simulated base on its own (no world around it)."""
+
     start_pose: list[float] = option(
         [0.0, 0.0, 0.0], "initial odometry pose [x m, y m, yaw rad]", length=3
     )
-    trace: str = option(
-        "", "JSON-lines file receiving every velocity command (empty = none)", path="out"
+
+
+@dataclass
+class SimBaseConfig(BaseLimitsConfig):
+    """``[base] kind = "sim"``: the robot of the closed-loop world; it starts at the
+    scenario's ``[robot] start``."""
+
+
+@dataclass
+class SimCameraConfig:
+    """``[camera] kind = "sim"``: the depth camera of the closed-loop world."""
+
+    scenario: str = option(
+        "", "scenario file (format: ../shared/specs/scenario.md)", path="file", required=True
     )

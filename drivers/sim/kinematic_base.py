@@ -20,7 +20,7 @@ from typing import IO
 
 from drivers.base import MobileBase
 from drivers.clock import Clock
-from drivers.sim.config import KinematicBaseConfig
+from drivers.sim.config import BaseLimitsConfig
 from drivers.types import BaseState, Pose2D, Velocity
 
 _MAX_STEP_S = 0.01
@@ -37,11 +37,13 @@ def _approach(current: float, target: float, max_delta: float) -> float:
 class SimBase(MobileBase):
     """Simulated holonomic base integrating odometry on the given clock."""
 
-    def __init__(self, config: KinematicBaseConfig, clock: Clock) -> None:
+    def __init__(self, config: BaseLimitsConfig, clock: Clock, start: Pose2D | None = None) -> None:
+        """``start`` defaults to ``config.start_pose`` when the config has one, else the origin."""
         self.config = config
         self.clock = clock
-        x, y, yaw = config.start_pose
-        self._pose = Pose2D(x, y, yaw)
+        if start is None:
+            start = Pose2D(*getattr(config, "start_pose", (0.0, 0.0, 0.0)))
+        self._pose = start
         self._velocity = Velocity()
         self._command = Velocity()
         self._last_command_time = -math.inf

@@ -1,0 +1,142 @@
+"""The closed-loop simulated world: one scenario, one robot, one camera on it.
+
+:class:`SimWorld` owns the scenario's people (:class:`~drivers.sim.motion.PeopleMotion`),
+the renderer and the robot. Its :class:`SimWorldBase` is the app's mobile base (a
+:class:`~drivers.sim.kinematic_base.SimBase` starting at the scenario's
+``[robot] start``, so odometry = world pose), and its :class:`SimCamera` renders
+frame k at scenario time k / fps from where that base is at that instant: the
+app's own velocity commands move the view, and ``follow_robot`` people follow
+the robot. Everything runs on the app's clock; with a
+:class:`~drivers.clock.VirtualClock` a run is as fast as rendering allows and
+repeats exactly. The scenario's own ``[robot] path`` (an open-loop drive for
+``robotapp synth``) is ignored here: the app drives.
+
+The stream ends after ``duration_s``; the ground truth of every rendered frame
+is kept in :attr:`SimWorld.truth` for evaluation.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from drivers.camera import DepthCamera
+from drivers.clock import Clock
+from drivers.errors import DriverError
+from drivers.sim.config import BaseLimitsConfig
+from drivers.sim.kinematic_base import SimBase
+from drivers.sim.motion import PeopleMotion
+from drivers.sim.render import DepthRenderer
+from drivers.sim.scenario import load_scenario
+from drivers.sim.spec import PersonTruth, Scenario
+from drivers.types import DepthFrame, Pose2D
+
+
+@dataclass(frozen=True)
+class FrameTruth:
+    """Ground truth of one rendered frame: scenario time, robot pose, people."""
+
+    seq: int
+    t: float
+    robot: Pose2D
+    people: tuple[PersonTruth, ...]
+
+
+class SimWorldBase(SimBase):
+    """The world's robot: a kinematic base starting at the scenario's robot pose."""
+
+
+class SimCamera(DepthCamera):
+    """Renders the world from the world's robot, one frame per 1 / fps of clock time."""
+
+    def __init__(self, world: SimWorld) -> None:
+        super().__init__()
+        self.world = world
+        self._stopped = asyncio.Event()
+        self._rendering = False
+        add_busy_check = getattr(world.clock, "add_busy_check", None)
+        if add_busy_check is not None:
+            add_busy_check(lambda: self._rendering)
+
+    async def start(self) -> None:
+        self._stopped.clear()
+
+    async def stop(self) -> None:
+        self._stopped.set()
+
+    async def frames(self) -> AsyncIterator[DepthFrame]:
+        world = self.world
+        scenario = world.scenario
+        period = 1.0 / scenario.fps
+        count = round(scenario.duration_s * scenario.fps)
+        clock = world.clock
+        t0 = clock.now()
+        intrinsics, mount = scenario.sensor.intrinsics(), scenario.sensor.mount()
+        first = world.next_seq  # a restarted camera goes on where it stopped
+        for k in range(first, count):
+            due = t0 + (k - first) * period
+            if clock.now() < due and not await self._sleep(due - clock.now()):
+                return
+            if self._stopped.is_set():
+                return
+            pose = (await world.base.state()).pose
+            t = k * period
+            people = world.motion.step(t, pose)
+            self._rendering = True
+            try:
+                result = await asyncio.to_thread(world.renderer.render, pose, people, k)
+            except Exception as exc:
+                raise DriverError(f"rendering frame {k} of {scenario.name} failed: {exc}") from exc
+            finally:
+                self._rendering = False
+            world.truth.append(FrameTruth(k, t, pose, tuple(result.truth)))
+            world.next_seq = k + 1
+            self.stats.frames += 1
+            yield DepthFrame(
+                seq=k,
+                stamp=clock.now(),
+                depth=result.depth_m,
+                intrinsics=intrinsics,
+                mount=mount,
+                odom=pose,
+                source_stamp=t,
+            )
+
+    async def _sleep(self, seconds: float) -> bool:
+        """Sleep on the clock; False if stop() came first."""
+        sleeper = asyncio.ensure_future(self.world.clock.sleep(seconds))
+        stopper = asyncio.ensure_future(self._stopped.wait())
+        try:
+            await asyncio.wait((sleeper, stopper), return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for task in (sleeper, stopper):
+                if not task.done():
+                    task.cancel()
+                    with contextlib.suppress(asyncio.CancelledError):
+                        await task
+        return not self._stopped.is_set()
+
+
+class SimWorld:
+    """A scenario come alive: people, renderer, robot base and camera, on one clock."""
+
+    def __init__(self, scenario: Scenario, base_config: BaseLimitsConfig, clock: Clock) -> None:
+        self.scenario = scenario
+        self.clock = clock
+        self.motion = PeopleMotion(scenario)
+        self.renderer = DepthRenderer(
+            scenario.sensor, scenario.walls, scenario.boxes, scenario.seed
+        )
+        x, y, yaw = scenario.robot.start
+        self.base = SimWorldBase(base_config, clock, start=Pose2D(x, y, yaw))
+        self.camera = SimCamera(self)
+        self.truth: list[FrameTruth] = []
+        self.next_seq = 0  # a restarted camera goes on where it stopped
+
+    @classmethod
+    def from_file(cls, path: str | Path, base_config: BaseLimitsConfig, clock: Clock) -> SimWorld:
+        """The world of the scenario file at ``path`` (ScenarioError names a bad key)."""
+        return cls(load_scenario(path), base_config, clock)
