@@ -31,7 +31,7 @@ def option(
     ``"dir"`` for a path that must exist when not empty (relative paths are taken
     from the config file's folder), or ``"out"`` for one that will be written (only
     resolved: its folder is created when it is written); ``length`` fixes a list's
-    length; ``required`` options must be given (their default is only what
+    length; ``required`` options must be given, not empty (their default is only what
     ``check-config`` shows).
     """
     meta = {

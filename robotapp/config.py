@@ -269,7 +269,7 @@ def _build(
             raise ConfigError(f"{where}: [{section}] {key} = {_fmt(value)} {problem}")
         kwargs[key] = converted
     for name, f in fields.items():
-        if name not in kwargs and f.metadata.get("required"):
+        if f.metadata.get("required") and kwargs.get(name, f.default) in ("", None):
             raise ConfigError(
                 f"{source}: [{section}] {name} is required{label}: {f.metadata['doc']}"
             )
