@@ -147,11 +147,9 @@ def test_dataset_synth_splits_and_is_the_same_with_workers(tmp_path: Path) -> No
     train = MobilityAidsReader(tmp_path / "one", image_set="train")
     assert len(train) == len(names["train"])
     instances = sum(
-
-            s["instances"].get(c, 0)
-            for s in splits.values()
-            for c in ("pedestrian", "wheelchair", "push_wheelchair", "crutches", "walker")
-
+        s["instances"].get(c, 0)
+        for s in splits.values()
+        for c in ("pedestrian", "wheelchair", "push_wheelchair", "crutches", "walker")
     )
     assert instances > 0
 

@@ -66,6 +66,11 @@ log = logging.getLogger("drivers.speech")
 ENGINE_RETRY_S = 30.0
 """Engine creation that failed is tried again at most this often."""
 
+SYNTH_RETRIES = 1
+"""pyttsx3 2.99's espeak driver now and then hands back a WAV with no samples (seen
+in this project's tests, not reproducible on demand): a synthesis that gives an
+empty WAV is tried once more before the utterance fails."""
+
 JOIN_TIMEOUT_S = 0.5
 """close() waits at most this long for the worker thread."""
 
@@ -258,20 +263,31 @@ class Pyttsx3Speaker(Speaker):
     def _speak(self, engine: Any, request: _Request) -> None:
         path, keep = self._wav_path(request.text)
         try:
-            try:
-                engine.save_to_file(request.text, str(path))
-                engine.runAndWait()
-            except Exception as exc:
-                log.error("speech engine failed on %r: %r", request.text, exc, exc_info=True)
-                with contextlib.suppress(Exception):
-                    engine.endLoop()  # clears pyttsx3's "run loop already started"
-                raise DriverError(f"speech engine failed on {request.text!r}: {exc!r}") from exc
-            self._check_wav(path)
+            for attempt in range(1 + SYNTH_RETRIES):
+                self._synthesise(engine, request.text, path)
+                try:
+                    self._check_wav(path)
+                    break
+                except DriverError as exc:
+                    if attempt == SYNTH_RETRIES or time.monotonic() > request.deadline:
+                        raise
+                    log.warning("%s; synthesising %r again", exc, request.text)
             if self.config.play:
                 self._play(path, request)
         finally:
             if not keep:
                 path.unlink(missing_ok=True)
+
+    @staticmethod
+    def _synthesise(engine: Any, text: str, path: Path) -> None:
+        try:
+            engine.save_to_file(text, str(path))
+            engine.runAndWait()
+        except Exception as exc:
+            log.error("speech engine failed on %r: %r", text, exc, exc_info=True)
+            with contextlib.suppress(Exception):
+                engine.endLoop()  # clears pyttsx3's "run loop already started"
+            raise DriverError(f"speech engine failed on {text!r}: {exc!r}") from exc
 
     def _wav_path(self, text: str) -> tuple[Path, bool]:
         """Where to synthesise ``text``, and whether the file is kept."""
