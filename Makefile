@@ -32,6 +32,7 @@ $(STAMP): pyproject.toml
 
 demo: setup
 	$(BIN)/robotapp run --config config/dry-run.toml
+	$(BIN)/robotapp simulate config/scenarios/two_visitors.toml
 
 lint: setup
 	$(BIN)/ruff check .
