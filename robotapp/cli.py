@@ -33,6 +33,16 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"robotapp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
+    def add_overrides(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="SECTION.KEY=VALUE",
+            dest="overrides",
+            help="override one option (repeatable)",
+        )
+
     def add_config_args(p: argparse.ArgumentParser, positional: bool) -> None:
         if positional:
             p.add_argument("config", metavar="FILE", help="configuration file (TOML)")
@@ -43,14 +53,7 @@ def _parser() -> argparse.ArgumentParser:
                 metavar="FILE",
                 help="configuration file (TOML), e.g. config/dry-run.toml",
             )
-        p.add_argument(
-            "--set",
-            action="append",
-            default=[],
-            metavar="SECTION.KEY=VALUE",
-            dest="overrides",
-            help="override one option (repeatable)",
-        )
+        add_overrides(p)
 
     run = sub.add_parser("run", help="run the robot app (drivers from the configuration)")
     add_config_args(run, positional=False)
@@ -67,14 +70,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="configuration (default: config/sim.toml of this checkout)",
     )
-    simulate.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        dest="overrides",
-        help="override one option (repeatable)",
-    )
+    add_overrides(simulate)
     simulate.add_argument(
         "--realtime", action="store_true", help="run on the real clock instead of virtual time"
     )

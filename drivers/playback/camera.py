@@ -29,14 +29,13 @@ Contract, beyond :class:`~drivers.camera.DepthCamera`'s:
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from collections.abc import AsyncIterator
 
 import numpy as np
 
 from drivers.camera import DepthCamera
-from drivers.clock import Clock
+from drivers.clock import Clock, sleep_unless
 from drivers.errors import DriverError
 from drivers.playback.config import PlaybackCameraConfig
 from drivers.playback.recording import FrameEntry, RecordingError, RecordingReader
@@ -117,7 +116,7 @@ class PlaybackCamera(DepthCamera):
                     due = t0 + offset / speed
                     if now > due + period / speed:
                         t0 += now - due  # far behind: re-anchor rather than burst
-                    elif now < due and not await self._sleep(due - now):
+                    elif now < due and not await sleep_unless(self.clock, due - now, self._stopped):
                         return
                 if depth is None:
                     self._bad(entry, reason, detail, warned)
@@ -164,17 +163,3 @@ class PlaybackCamera(DepthCamera):
         level = logging.DEBUG if entry.index in warned else logging.WARNING
         warned.add(entry.index)
         log.log(level, "skipping frame %d, %s: %s", entry.index, entry.depth_file, detail)
-
-    async def _sleep(self, seconds: float) -> bool:
-        """Sleep on the clock; False if stop() came first."""
-        sleeper = asyncio.ensure_future(self.clock.sleep(seconds))
-        stopper = asyncio.ensure_future(self._stopped.wait())
-        try:
-            await asyncio.wait((sleeper, stopper), return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            for task in (sleeper, stopper):
-                if not task.done():
-                    task.cancel()
-                    with contextlib.suppress(asyncio.CancelledError):
-                        await task
-        return not self._stopped.is_set()

@@ -18,13 +18,12 @@ is kept in :attr:`SimWorld.truth` for evaluation.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from pathlib import Path
 
 from drivers.camera import DepthCamera
-from drivers.clock import Clock
+from drivers.clock import Clock, sleep_unless
 from drivers.errors import DriverError
 from drivers.sim.config import BaseLimitsConfig
 from drivers.sim.kinematic_base import SimBase
@@ -78,7 +77,9 @@ class SimCamera(DepthCamera):
         first = world.next_seq  # a restarted camera goes on where it stopped
         for k in range(first, count):
             due = t0 + (k - first) * period
-            if clock.now() < due and not await self._sleep(due - clock.now()):
+            if clock.now() < due and not await sleep_unless(
+                clock, due - clock.now(), self._stopped
+            ):
                 return
             if self._stopped.is_set():
                 return
@@ -104,20 +105,6 @@ class SimCamera(DepthCamera):
                 odom=pose,
                 source_stamp=t,
             )
-
-    async def _sleep(self, seconds: float) -> bool:
-        """Sleep on the clock; False if stop() came first."""
-        sleeper = asyncio.ensure_future(self.world.clock.sleep(seconds))
-        stopper = asyncio.ensure_future(self._stopped.wait())
-        try:
-            await asyncio.wait((sleeper, stopper), return_when=asyncio.FIRST_COMPLETED)
-        finally:
-            for task in (sleeper, stopper):
-                if not task.done():
-                    task.cancel()
-                    with contextlib.suppress(asyncio.CancelledError):
-                        await task
-        return not self._stopped.is_set()
 
 
 class SimWorld:
