@@ -85,6 +85,17 @@ def _parser() -> argparse.ArgumentParser:
         help="the project's recording format (default) or the MobilityAids layout",
     )
 
+    bench = sub.add_parser("bench", help="time the perception pipeline on synthetic qHD frames")
+    bench.add_argument("--frames", type=int, default=30, metavar="N", help="frames timed")
+    bench.add_argument("--threads", type=int, default=2, metavar="T", help="onnxruntime threads")
+    bench.add_argument(
+        "--model",
+        default=None,
+        metavar="FILE",
+        help="ONNX detector (default: the untrained reference model)",
+    )
+    bench.add_argument("--json", default=None, metavar="OUT", help="also write the result here")
+
     dataset = sub.add_parser("dataset", help="dataset tools")
     dataset_sub = dataset.add_subparsers(
         dest="dataset_command", metavar="COMMAND", parser_class=_Parser, required=True
@@ -201,6 +212,25 @@ def _dataset_synth(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _bench(args: argparse.Namespace) -> int:
+    import json
+
+    from robotapp.bench import format_table, run_bench
+
+    if args.frames < 1 or args.threads < 1:
+        print("robotapp: error: --frames and --threads must be >= 1", file=sys.stderr)
+        return EXIT_USAGE
+    model = Path(args.model) if args.model else None
+    if model is not None and not model.is_file():
+        print(f"robotapp: error: --model {model}: no such file", file=sys.stderr)
+        return EXIT_USAGE
+    result = run_bench(frames=args.frames, threads=args.threads, model=model)
+    print(format_table(result))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    return EXIT_OK
+
+
 def _simulate(args: argparse.Namespace) -> int:
     config_path = args.config or str(Path(__file__).resolve().parents[1] / "config" / "sim.toml")
     scenario = Path(args.scenario).resolve()
@@ -227,6 +257,8 @@ def main(argv: list[str] | None = None) -> int:
         return _dataset_synth(args)
     if args.command == "simulate":
         return _simulate(args)
+    if args.command == "bench":
+        return _bench(args)
     config = _load(args.config, args.overrides)
     if config is None:
         return EXIT_USAGE

@@ -8,7 +8,7 @@ position and velocity with covariance on the ground plane of the world
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -53,13 +53,16 @@ class TrackedPerson:
 
 @dataclass(frozen=True)
 class PeopleEstimate:
-    """Perception's output for one frame: the frame's seq, stamp and odometry pose, and
-    the people believed present."""
+    """Perception's output for one frame: the frame's seq, stamp and odometry pose, the
+    people believed present (tracks), and this frame's detections and stage timings."""
 
     seq: int
     stamp: float
     odom: Pose2D
     people: tuple[TrackedPerson, ...] = field(default_factory=tuple)
+    detections: tuple[Any, ...] = ()  # this frame's Detection objects (detection_types.py)
+    stage_ms: dict[str, float] = field(default_factory=dict)  # milliseconds per stage
+    notes: tuple[str, ...] = ()  # why a stage had nothing to work with
 
 
 class PerceptionPipeline(Protocol):

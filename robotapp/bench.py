@@ -1,0 +1,171 @@
+"""``robotapp bench``: the perception pipeline's speed on synthetic qHD frames.
+
+Frames: ``config/scenarios/five_people.toml`` rendered with Kinect v2 noise (one
+person of each class, 2-6 m away), rendered before timing starts. Every frame
+runs the proposal pipeline (back-projection, ground, clustering, templates,
+encoding, detector); the first ``warmup`` frames are not counted. The DSW
+baseline runs the same detector on the ~29,000 dense ROIs of the same frames
+(``dsw_frames`` of them: it is slow). Without ``--model`` the untrained reference
+model (``robotapp.perception.untrained_model``) is built in the cache: the
+timing of a Fast R-CNN of that shape, not of the trained network.
+
+JSON keys (docs/bench.md): ``proposals_ms.median``, ``proposals_ms.p95``,
+``rois_per_frame.proposals``, ``rois_per_frame.dsw``, ``detector_ms.proposals.median``,
+``detector_ms.dsw.median``, ``dsw_speedup`` (DSW detector time / proposal detector
+time, same model, same run), ``perception_ms.median`` (the whole per-frame
+pipeline), ``stages_ms`` (median of each stage), ``threads``, ``frames``, ``model``,
+``machine``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PROPOSAL_STAGES = ("backproject", "ground", "clustering", "templates")
+SCENARIO = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "five_people.toml"
+
+
+def machine() -> str:
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
+
+def render_frames(count: int, scenario_path: Path = SCENARIO) -> list[Any]:
+    """``count`` frames of the benchmark scenario (Kinect v2 noise), as DepthFrames."""
+    from drivers.sim.motion import PeopleMotion, robot_pose_open_loop
+    from drivers.sim.render import DepthRenderer
+    from drivers.sim.scenario import load_scenario
+    from drivers.types import DepthFrame
+
+    scenario = load_scenario(scenario_path)
+    motion = PeopleMotion(scenario, open_loop=True)
+    renderer = DepthRenderer(scenario.sensor, scenario.walls, scenario.boxes, scenario.seed)
+    frames = []
+    for k in range(count):
+        t = k / scenario.fps
+        pose = robot_pose_open_loop(scenario.robot, t)
+        result = renderer.render(pose, motion.step(t, pose), k)
+        frames.append(
+            DepthFrame(
+                k, t, result.depth_m, scenario.sensor.intrinsics(), scenario.sensor.mount(), pose, t
+            )
+        )
+    return frames
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    arr = np.asarray(values, float)
+    return {
+        "median": round(float(np.median(arr)), 2),
+        "p95": round(float(np.percentile(arr, 95)), 2),
+        "mean": round(float(arr.mean()), 2),
+    }
+
+
+def run_bench(
+    frames: int = 30,
+    threads: int = 2,
+    model: Path | None = None,
+    dsw_frames: int = 3,
+    warmup: int = 3,
+) -> dict[str, Any]:
+    """Time the pipeline; returns the JSON-able result (module docstring)."""
+    from robotapp.datasets.sample import default_cache_dir
+    from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
+    from robotapp.perception.untrained_model import build_untrained_model
+
+    if model is None:
+        model = default_cache_dir() / "untrained-fast-rcnn-v1.onnx"
+        if not model.exists():
+            model.parent.mkdir(parents=True, exist_ok=True)
+            build_untrained_model(model)
+    rendered = render_frames(frames + warmup)
+    config = ProposalPipelineConfig(model=str(model), threads=threads)
+    pipeline = ProposalPipeline(config)
+    dsw = ProposalPipeline(dataclasses.replace(config, rois="dsw"), detector=pipeline.detector)
+    total, proposals, detector, rois = [], [], [], []
+    stages: dict[str, list[float]] = {}
+    for k, frame in enumerate(rendered):
+        started = time.perf_counter()
+        result = pipeline.run(frame)
+        elapsed = (time.perf_counter() - started) * 1e3
+        if k < warmup:
+            continue
+        total.append(elapsed)
+        proposals.append(sum(result.times.ms.get(s, 0.0) for s in PROPOSAL_STAGES))
+        detector.append(result.times.ms.get("detector", 0.0))
+        rois.append(len(result.rois))
+        for name, ms in result.times.ms.items():
+            stages.setdefault(name, []).append(ms)
+    dsw_detector, dsw_rois = [], 0
+    for frame in rendered[warmup : warmup + dsw_frames]:
+        result = dsw.run(frame)
+        dsw_detector.append(result.times.ms.get("detector", 0.0))
+        dsw_rois = len(result.rois)
+    det_median = float(np.median(detector))
+    dsw_median = float(np.median(dsw_detector))
+    return {
+        "proposals_ms": _stats(proposals),
+        "rois_per_frame": {"proposals": round(float(np.mean(rois)), 1), "dsw": dsw_rois},
+        "detector_ms": {"proposals": _stats(detector), "dsw": _stats(dsw_detector)},
+        "dsw_speedup": round(dsw_median / det_median, 1) if det_median > 0 else None,
+        "perception_ms": _stats(total),
+        "stages_ms": {name: round(float(np.median(v)), 2) for name, v in stages.items()},
+        "threads": threads,
+        "frames": len(total),
+        "model": str(model),
+        "model_trained": pipeline.detector.meta.trained,
+        "machine": machine(),
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The bench result as a small table for the terminal."""
+    rows = [
+        (
+            "proposals (ms, median / p95)",
+            f"{result['proposals_ms']['median']} / {result['proposals_ms']['p95']}",
+            "<= 8",
+        ),
+        (
+            "ROIs per frame, proposals / DSW",
+            f"{result['rois_per_frame']['proposals']} / {result['rois_per_frame']['dsw']}",
+            "~450 / ~29,000",
+        ),
+        (
+            "detector on proposals (ms, median)",
+            str(result["detector_ms"]["proposals"]["median"]),
+            "",
+        ),
+        ("detector on DSW (ms, median)", str(result["detector_ms"]["dsw"]["median"]), ""),
+        ("DSW speedup", str(result["dsw_speedup"]), ">= 10"),
+        (
+            "whole perception (ms, median / p95)",
+            f"{result['perception_ms']['median']} / {result['perception_ms']['p95']}",
+            "<= 25",
+        ),
+    ]
+    stages = ", ".join(f"{k} {v}" for k, v in result["stages_ms"].items())
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{name:<{width}}  {value:>18}  {goal}" for name, value, goal in rows]
+    lines.append(f"stages (median ms): {stages}")
+    lines.append(
+        f"{result['frames']} frames, {result['threads']} threads, model "
+        f"{'trained' if result['model_trained'] else 'UNTRAINED (timing only)'}, "
+        f"{result['machine']}"
+    )
+    return "\n".join(lines)

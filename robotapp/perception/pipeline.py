@@ -1,0 +1,182 @@
+"""The first half of the paper's pipeline on one depth frame (paper III-A and III-B).
+
+frame -> back-projection (every ``point_step``-th pixel) -> ground removal (RANSAC,
+checked against the mount) -> Euclidean clustering into segments -> local sliding
+templates T1..T5 (5 l ROIs per segment), or the dense sliding window baseline ->
+jet colour encoding (as the model's metadata says) -> Fast R-CNN scoring with
+onnxruntime -> per-segment vote, threshold, NMS -> detections with 3D positions in
+the camera and world frames.
+
+:meth:`ProposalPipeline.run` returns everything with per-stage timings;
+:meth:`ProposalPipeline.process` is the :class:`PerceptionPipeline` interface for the
+app's worker (a :class:`PeopleEstimate` whose ``detections`` are filled; tracks come
+with the tracker). Bad input never raises out of :meth:`process`: a frame with no
+valid pixels, NaNs, no floor in view or another resolution gives an estimate with
+no (or correct) detections and the reason in ``notes``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drivers.options import option
+from drivers.types import DepthFrame
+from robotapp.perception.clustering import ClusterConfig, cluster
+from robotapp.perception.detection_types import Detection, RoiSet, Segment, StageTimes
+from robotapp.perception.detector import Detector, DetectorConfig
+from robotapp.perception.encoding import jet_encode
+from robotapp.perception.geometry import (
+    backproject,
+    base_to_world_matrix,
+    optical_to_base_matrix,
+    transform,
+)
+from robotapp.perception.ground import GroundConfig, GroundResult, remove_ground
+from robotapp.perception.templates import TemplateConfig, dsw_rois, local_templates
+from robotapp.perception.types import PeopleEstimate
+
+
+@dataclass
+class ProposalPipelineConfig:
+    """``[perception] kind = "proposals"``: the paper's depth proposals + Fast R-CNN."""
+
+    model: str = option(
+        "", "ONNX Fast R-CNN model (docs/detector-model.md); required", path="file", required=True
+    )
+    threads: int = option(2, "onnxruntime intra-op threads", min=1, max=64)
+    score_threshold: float = option(0.9, "keep detections scoring at least this", min=0, max=1)
+    nms_iou: float = option(0.3, "non-maximum suppression IoU across segments", min=0, max=1)
+    rois: str = option(
+        "proposals",
+        "'proposals' (local templates) or 'dsw' (dense sliding window baseline)",
+        choices=("proposals", "dsw"),
+    )
+    positions: int = option(
+        9, "template positions l per template (5 l ROIs per segment)", min=1, max=100
+    )
+    stride_px: float = option(8.0, "template stride n_s in pixels", min=0.1, max=200.0)
+    point_step: int = option(2, "back-project every n-th pixel in both directions", min=1, max=8)
+    clustering: str = option(
+        "grid", "'grid' (floor-grid connected components) or 'dbscan'", choices=("grid", "dbscan")
+    )
+
+
+@dataclass
+class PipelineResult:
+    """One frame through the pipeline."""
+
+    detections: list[Detection]
+    segments: list[Segment]
+    rois: RoiSet
+    ground: GroundResult | None
+    times: StageTimes
+    notes: list[str] = field(default_factory=list)
+
+
+class ProposalPipeline:
+    """Depth frame in, detections out (see the module docstring)."""
+
+    def __init__(self, config: ProposalPipelineConfig, detector: Detector | None = None) -> None:
+        self.config = config
+        self.detector = detector or Detector(
+            DetectorConfig(
+                model_path=Path(config.model),
+                threads=config.threads,
+                score_threshold=config.score_threshold,
+                nms_iou=config.nms_iou,
+            )
+        )
+        meta = self.detector.meta
+        self.encoding = meta.encoding
+        self.encoding_range = tuple(meta.encoding_range_m or (0.5, 8.0))
+        self.ground_config = GroundConfig()
+        self.cluster_config = ClusterConfig(method=config.clustering)
+        self.template_config = TemplateConfig(
+            positions=config.positions, stride_px=float(config.stride_px)
+        )
+
+    # -- the PerceptionPipeline interface ---------------------------------------------------
+    def process(self, frame: DepthFrame) -> PeopleEstimate:
+        result = self.run(frame)
+        return PeopleEstimate(
+            seq=frame.seq,
+            stamp=frame.stamp,
+            odom=frame.odom,
+            detections=tuple(result.detections),
+            stage_ms=dict(result.times.ms),
+            notes=tuple(result.notes),
+        )
+
+    # -- the stages ---------------------------------------------------------------------------
+    def proposals(
+        self, frame: DepthFrame, times: StageTimes, notes: list[str]
+    ) -> tuple[list[Segment], RoiSet, GroundResult | None]:
+        """Segments and their ROIs (or the DSW ROIs) of one frame."""
+        tick = time.perf_counter()
+        depth = np.where(np.isfinite(frame.depth), frame.depth, 0.0).astype(np.float32)
+        points, pixels = backproject(depth, frame.intrinsics, self.config.point_step)
+        times.ms["backproject"] = _ms(tick)
+        if self.config.rois == "dsw":
+            tick = time.perf_counter()
+            rois = dsw_rois(frame.intrinsics, frame.mount, self.template_config)
+            times.ms["templates"] = _ms(tick)
+            return [], rois, None
+        if len(points) == 0:
+            notes.append("no valid depth pixel")
+            return (
+                [],
+                local_templates([], frame.intrinsics, frame.mount, self.template_config),
+                None,
+            )
+        tick = time.perf_counter()
+        ground = remove_ground(points, frame.mount, self.ground_config)
+        times.ms["ground"] = _ms(tick)
+        if not ground.accepted:
+            notes.append(f"ground: {ground.reason}")
+        tick = time.perf_counter()
+        keep = ground.keep_mask
+        segments = cluster(points[keep], pixels[keep], frame.mount, self.cluster_config)
+        times.ms["clustering"] = _ms(tick)
+        tick = time.perf_counter()
+        rois = local_templates(segments, frame.intrinsics, frame.mount, self.template_config)
+        times.ms["templates"] = _ms(tick)
+        return segments, rois, ground
+
+    def run(self, frame: DepthFrame) -> PipelineResult:
+        """The whole first half on one frame, with per-stage milliseconds."""
+        times = StageTimes()
+        notes: list[str] = []
+        segments, rois, ground = self.proposals(frame, times, notes)
+        detections: list[Detection] = []
+        if len(rois):
+            tick = time.perf_counter()
+            lo, hi = self.encoding_range
+            mode = "minmax" if self.encoding == "jet-minmax" else "fixed"
+            image = jet_encode(frame.depth, mode=mode, min_m=lo, max_m=hi)
+            times.ms["encoding"] = _ms(tick)
+            tick = time.perf_counter()
+            detections = self.detector.detect(
+                image, rois, segments, _to_world(frame), frame.intrinsics
+            )
+            times.ms["detector"] = _ms(tick)
+        return PipelineResult(detections, segments, rois, ground, times, notes)
+
+
+def _to_world(frame: DepthFrame) -> Callable[[np.ndarray], np.ndarray]:
+    """optical (N, 3) -> world (N, 2): camera mount, then the frame's odometry pose."""
+    r_ob, t_ob = optical_to_base_matrix(frame.mount)
+    r_bw, t_bw = base_to_world_matrix(frame.odom)
+
+    def to_world(points: np.ndarray) -> np.ndarray:
+        return transform(transform(points, r_ob, t_ob), r_bw, t_bw)[:, :2]
+
+    return to_world
+
+
+def _ms(since: float) -> float:
+    return (time.perf_counter() - since) * 1e3
