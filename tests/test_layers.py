@@ -42,12 +42,18 @@ def test_perception_has_no_asyncio_files_sockets_or_clocks() -> None:
         "robotapp.app",
         "robotapp.cli",
         "behaviors",
-        "time",
         "drivers.clock",
         "drivers.factory",
         "threading",
     )
     assert offenders("robotapp/perception", forbidden) == []
+    # time: only the performance counter, for stage timings (no decision reads a clock)
+    for path in sorted((ROOT / "robotapp/perception").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                assert "time" not in [a.name for a in node.names], path
+            if isinstance(node, ast.ImportFrom) and node.module == "time":
+                assert [a.name for a in node.names] == ["perf_counter"], path
 
 
 def test_behaviours_do_not_touch_drivers_internals_or_the_composition() -> None:

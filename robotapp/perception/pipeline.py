@@ -17,10 +17,10 @@ no (or correct) detections and the reason in ``notes``.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from time import perf_counter  # stage timings only; no decision reads it
 
 import numpy as np
 
@@ -117,12 +117,12 @@ class ProposalPipeline:
         self, frame: DepthFrame, times: StageTimes, notes: list[str]
     ) -> tuple[list[Segment], RoiSet, GroundResult | None]:
         """Segments and their ROIs (or the DSW ROIs) of one frame."""
-        tick = time.perf_counter()
+        tick = perf_counter()
         depth = np.where(np.isfinite(frame.depth), frame.depth, 0.0).astype(np.float32)
         points, pixels = backproject(depth, frame.intrinsics, self.config.point_step)
         times.ms["backproject"] = _ms(tick)
         if self.config.rois == "dsw":
-            tick = time.perf_counter()
+            tick = perf_counter()
             rois = dsw_rois(frame.intrinsics, frame.mount, self.template_config)
             times.ms["templates"] = _ms(tick)
             return [], rois, None
@@ -133,16 +133,16 @@ class ProposalPipeline:
                 local_templates([], frame.intrinsics, frame.mount, self.template_config),
                 None,
             )
-        tick = time.perf_counter()
+        tick = perf_counter()
         ground = remove_ground(points, frame.mount, self.ground_config)
         times.ms["ground"] = _ms(tick)
         if not ground.accepted:
             notes.append(f"ground: {ground.reason}")
-        tick = time.perf_counter()
+        tick = perf_counter()
         keep = ground.keep_mask
         segments = cluster(points[keep], pixels[keep], frame.mount, self.cluster_config)
         times.ms["clustering"] = _ms(tick)
-        tick = time.perf_counter()
+        tick = perf_counter()
         rois = local_templates(segments, frame.intrinsics, frame.mount, self.template_config)
         times.ms["templates"] = _ms(tick)
         return segments, rois, ground
@@ -154,12 +154,12 @@ class ProposalPipeline:
         segments, rois, ground = self.proposals(frame, times, notes)
         detections: list[Detection] = []
         if len(rois):
-            tick = time.perf_counter()
+            tick = perf_counter()
             lo, hi = self.encoding_range
             mode = "minmax" if self.encoding == "jet-minmax" else "fixed"
             image = jet_encode(frame.depth, mode=mode, min_m=lo, max_m=hi)
             times.ms["encoding"] = _ms(tick)
-            tick = time.perf_counter()
+            tick = perf_counter()
             detections = self.detector.detect(
                 image, rois, segments, _to_world(frame), frame.intrinsics
             )
@@ -179,4 +179,4 @@ def _to_world(frame: DepthFrame) -> Callable[[np.ndarray], np.ndarray]:
 
 
 def _ms(since: float) -> float:
-    return (time.perf_counter() - since) * 1e3
+    return (perf_counter() - since) * 1e3
