@@ -50,7 +50,7 @@ class ClusterConfig:
 
     method: str = "grid"
     cell_m: float = 0.1
-    min_cell_points: int = 2
+    min_cell_points: int = 6  # sparse flying pixels between a person and a wall stay below it
     voxel_m: float = 0.05
     eps_m: float = 0.15
     dbscan_min_points: int = 4
@@ -73,8 +73,8 @@ def _grid_labels(base: np.ndarray, config: ClusterConfig) -> np.ndarray:
     lo = ij.min(axis=0)
     ij -= lo
     shape = tuple(ij.max(axis=0) + 1)
-    counts = np.zeros(shape, dtype=np.int32)
-    np.add.at(counts, (ij[:, 0], ij[:, 1]), 1)
+    flat = ij[:, 0] * shape[1] + ij[:, 1]
+    counts = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
     occupied = counts >= config.min_cell_points
     labels_img, _ = ndimage.label(occupied, structure=np.ones((3, 3), dtype=bool))
     return labels_img[ij[:, 0], ij[:, 1]].astype(np.int64) - 1

@@ -16,7 +16,8 @@ and d the camera's height above it.
    at least ``min_inliers`` inliers (a wall has a horizontal normal, so it is never
    taken for the floor). A rejected plane's inliers are removed from the seed set and
    RANSAC tried again, up to ``attempts`` times; then the calibrated plane is used.
-5. Removed (keep_mask False): h(p) <= band_m (floor band and everything below it) and
+5. Removed (keep_mask False): h(p) <= band_m + band_per_m2 z^2 (the floor band, as
+   wide as 3 sigma of the Kinect's depth noise at the point's depth z, and everything below it) and
    h(p) > max_height_m (ceilings, lamps).
 """
 
@@ -57,6 +58,9 @@ class GroundConfig:
     max_offset_m: float = 0.15
     min_inliers: int = 200
     band_m: float = 0.06
+    # the floor band grows with the depth noise, sigma(z) = 1.5 mm z^2 (3 sigma): without
+    # it, far floor points survive and link people to each other and to walls
+    band_per_m2: float = 0.0045
     max_height_m: float = 2.2
     attempts: int = 2
     seed: int | None = 0
@@ -127,7 +131,8 @@ def remove_ground(
     def result(plane: tuple[np.ndarray, float], accepted: bool, reason: str, inl: int = 0):
         with np.errstate(invalid="ignore"):
             h = height_above_plane(pts, plane)
-            keep = finite & (h > config.band_m) & (h <= config.max_height_m)
+            band = config.band_m + config.band_per_m2 * np.square(pts[:, 2])
+            keep = finite & (h > band) & (h <= config.max_height_m)
         return GroundResult(plane, accepted, reason, keep, calibrated, inl)
 
     if len(pts) == 0:
