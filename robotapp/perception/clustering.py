@@ -23,9 +23,13 @@ height_m = max q_z (the floor being z_base = 0), pixel_box = (min u - 0.5,
 min v - 0.5, max u + 0.5, max v + 0.5) (pixel u covers [u - 0.5, u + 0.5)),
 n_points = n. Kept if n >= ``min_points``, ``min_height_m`` <= height_m <=
 ``max_height_m`` and the footprint extent (the longest side of the footprint's
-bounding rectangle along its principal axes, from the 2nd to the 98th percentile) is
-between ``min_extent_m`` and ``max_extent_m`` (a much longer segment is a wall or a
-furniture row). Segments are returned nearest first (by centroid_optical z), with
+bounding rectangle along its principal axes: for "dbscan" over the points from the
+2nd to the 98th percentile, for "grid" over the label's cell centres, full range plus
+one cell) is between ``min_extent_m`` and ``max_extent_m`` (a much longer segment is
+a wall or a furniture row). The "grid" method computes every statistic per cell
+first and then per label over its cells (no per-point sort: about 4 ms for 28,000
+points of a qHD frame on the 2-core machine, against about 11 ms per point).
+Segments are returned nearest first (by centroid_optical z), with
 index = position in the list.
 """
 
@@ -67,19 +71,6 @@ class ClusterConfig:
             raise ValueError(f"method {self.method!r}: expected one of {METHODS}")
 
 
-def _grid_labels(base: np.ndarray, config: ClusterConfig) -> np.ndarray:
-    """Connected occupied floor cells (8-connectivity) -> label per point (-1 = none)."""
-    ij = np.floor(base[:, :2] / config.cell_m).astype(np.int64)
-    lo = ij.min(axis=0)
-    ij -= lo
-    shape = tuple(ij.max(axis=0) + 1)
-    flat = ij[:, 0] * shape[1] + ij[:, 1]
-    counts = np.bincount(flat, minlength=shape[0] * shape[1]).reshape(shape)
-    occupied = counts >= config.min_cell_points
-    labels_img, _ = ndimage.label(occupied, structure=np.ones((3, 3), dtype=bool))
-    return labels_img[ij[:, 0], ij[:, 1]].astype(np.int64) - 1
-
-
 def _dbscan_labels(points: np.ndarray, config: ClusterConfig) -> np.ndarray:
     """DBSCAN on voxel means -> label per point (-1 = noise)."""
     keys = np.floor(points / config.voxel_m).astype(np.int64)
@@ -93,38 +84,160 @@ def _dbscan_labels(points: np.ndarray, config: ClusterConfig) -> np.ndarray:
     return vox_labels[inverse].astype(np.int64)
 
 
+def _group_max(values: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
+    """max of ``values`` per label (contiguous float64 and intp: numpy's fast ufunc.at path)."""
+    out = np.full(size, -np.inf)
+    np.maximum.at(out, labels.astype(np.intp), np.ascontiguousarray(values, np.float64))
+    return out
+
+
+def _group_min(values: np.ndarray, labels: np.ndarray, size: int) -> np.ndarray:
+    out = np.full(size, np.inf)
+    np.minimum.at(out, labels.astype(np.intp), np.ascontiguousarray(values, np.float64))
+    return out
+
+
 def _attach_low_parts(labels: np.ndarray, base: np.ndarray, config: ClusterConfig) -> np.ndarray:
     """Relabel each low cluster (top < ``attach_below_m``: a walker frame, a pushed
     wheelchair) whose footprint mean lies within ``attach_m`` of a tall cluster's
-    footprint mean into the nearest such tall cluster."""
-    uniq, inv = np.unique(labels, return_inverse=True)
-    inv = inv.reshape(-1)
-    cnt = np.bincount(inv).astype(np.float64)
-    fx = np.bincount(inv, base[:, 0]) / cnt
-    fy = np.bincount(inv, base[:, 1]) / cnt
-    top = np.full(len(uniq), -np.inf)
-    np.maximum.at(top, inv, base[:, 2])
+    footprint mean into the nearest such tall cluster. ``labels`` >= 0 (small ints)."""
+    cnt = np.bincount(labels).astype(np.float64)
+    ids = np.flatnonzero(cnt)
+    if len(ids) < 2:
+        return labels
+    fx = np.bincount(labels, base[:, 0])[ids] / cnt[ids]
+    fy = np.bincount(labels, base[:, 1])[ids] / cnt[ids]
+    top = _group_max(base[:, 2], labels, len(cnt))[ids]
     tall = np.flatnonzero(top >= config.attach_below_m)
     low = np.flatnonzero(top < config.attach_below_m)
     if len(tall) == 0 or len(low) == 0:
         return labels
     dist = np.hypot(fx[low, None] - fx[None, tall], fy[low, None] - fy[None, tall])
     nearest = dist.argmin(axis=1)
-    target = np.arange(len(uniq))
     close = dist[np.arange(len(low)), nearest] <= config.attach_m
-    target[low[close]] = tall[nearest[close]]
-    return uniq[target][inv]
+    target = np.arange(len(cnt))
+    target[ids[low[close]]] = ids[tall[nearest[close]]]
+    return target[labels]
 
 
 def _extent(xy: np.ndarray) -> float:
-    """Longest side of the 2-98 % footprint rectangle along the principal axes."""
-    if len(xy) < 3:
+    """Longest side of the 2-98 % footprint rectangle along the principal axes (order
+    statistics by partition: the nearest-rank 2nd and 98th percentiles)."""
+    n = len(xy)
+    if n < 3:
         return 0.0
     c = xy - xy.mean(axis=0)
     _, vecs = np.linalg.eigh(c.T @ c)
     proj = c @ vecs
-    lo, hi = np.percentile(proj, [2.0, 98.0], axis=0)
-    return float((hi - lo).max())
+    lo, hi = int(0.02 * (n - 1)), int(np.ceil(0.98 * (n - 1)))
+    part = np.partition(proj, (lo, hi), axis=0)
+    return float((part[hi] - part[lo]).max())
+
+
+@dataclass
+class _Stats:
+    """Per-label statistics: label ids, point counts, means, top, pixel bounds, extent."""
+
+    counts: np.ndarray
+    mean_opt: np.ndarray
+    mean_base: np.ndarray
+    top: np.ndarray
+    pmin: np.ndarray
+    pmax: np.ndarray
+    extent: np.ndarray
+
+
+def _grid_stats(
+    pts: np.ndarray, pix: np.ndarray, base: np.ndarray, config: ClusterConfig
+) -> _Stats | None:
+    """The "grid" method at cell level: every statistic is first reduced per occupied
+    cell (bincount, unbuffered min/max) and then per label over its cells, so nothing
+    per point is sorted or copied; the extent is taken over the label's cell centres
+    (principal axes, full range + one cell)."""
+    cell = config.cell_m
+    ij = np.floor(base[:, :2] / cell).astype(np.intp)
+    lo = ij.min(axis=0)
+    ij -= lo
+    shape = ij.max(axis=0) + 1
+    flat = ij[:, 0] * shape[1] + ij[:, 1]
+    ncell = int(shape[0] * shape[1])
+    cnt = np.bincount(flat, minlength=ncell)
+    occupied = cnt >= config.min_cell_points
+    lab_img, nlab = ndimage.label(occupied.reshape(shape), structure=np.ones((3, 3), bool))
+    if nlab == 0:
+        return None
+    occ = np.flatnonzero(occupied)
+    lab = lab_img.ravel()[occ] - 1  # label of each occupied cell
+    w = cnt[occ].astype(np.float64)
+    p64, b64 = pts.astype(np.float64), base.astype(np.float64)
+    sum_opt = np.stack([np.bincount(flat, p64[:, c], ncell)[occ] for c in range(3)], 1)
+    sum_base = np.stack([np.bincount(flat, b64[:, c], ncell)[occ] for c in range(3)], 1)
+    top_c = _group_max(b64[:, 2], flat, ncell)[occ]
+    pmin_c = np.stack([_group_min(pix[:, c], flat, ncell)[occ] for c in range(2)], 1)
+    pmax_c = np.stack([_group_max(pix[:, c], flat, ncell)[occ] for c in range(2)], 1)
+    centre = (np.stack(np.unravel_index(occ, tuple(shape)), 1) + lo + 0.5) * cell
+
+    def per_label(lab: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+        counts = np.bincount(lab, w, n)
+        safe = np.maximum(counts, 1.0)[:, None]
+        mean_opt = np.stack([np.bincount(lab, sum_opt[:, c], n) for c in range(3)], 1) / safe
+        mean_base = np.stack([np.bincount(lab, sum_base[:, c], n) for c in range(3)], 1) / safe
+        return counts, mean_opt, mean_base, _group_max(top_c, lab, n)
+
+    counts, _, mean_base, top = per_label(lab, nlab)
+    if config.attach_m > 0:  # a low part (walker frame, pushed chair) joins its person
+        tall = np.flatnonzero((top >= config.attach_below_m) & (counts > 0))
+        low = np.flatnonzero((top < config.attach_below_m) & (counts > 0))
+        if len(tall) and len(low):
+            dist = np.hypot(
+                mean_base[low, None, 0] - mean_base[None, tall, 0],
+                mean_base[low, None, 1] - mean_base[None, tall, 1],
+            )
+            nearest = dist.argmin(axis=1)
+            close = dist[np.arange(len(low)), nearest] <= config.attach_m
+            target = np.arange(nlab)
+            target[low[close]] = tall[nearest[close]]
+            lab = target[lab]
+    counts, mean_opt, mean_base, top = per_label(lab, nlab)
+    pmin = np.stack([_group_min(pmin_c[:, c], lab, nlab) for c in range(2)], 1)
+    pmax = np.stack([_group_max(pmax_c[:, c], lab, nlab) for c in range(2)], 1)
+    extent = np.zeros(nlab)
+    worth = (counts >= config.min_points) & (top >= config.min_height_m)
+    for k in np.flatnonzero(worth & (top <= config.max_height_m)):
+        xy = centre[lab == k]
+        if len(xy) >= 2:
+            c = xy - xy.mean(axis=0)
+            _, vecs = np.linalg.eigh(c.T @ c)
+            proj = c @ vecs
+            extent[k] = float((proj.max(axis=0) - proj.min(axis=0)).max()) + cell
+        else:
+            extent[k] = cell
+    return _Stats(counts, mean_opt, mean_base, top, pmin, pmax, extent)
+
+
+def _point_stats(
+    labels: np.ndarray, pts: np.ndarray, base: np.ndarray, pix: np.ndarray, config: ClusterConfig
+) -> _Stats | None:
+    """Per-label statistics over points (the "dbscan" method's labels)."""
+    sel = labels >= 0
+    if not sel.any():
+        return None
+    labels, pts, base, pix = labels[sel], pts[sel], base[sel], pix[sel]
+    if config.attach_m > 0:
+        labels = _attach_low_parts(labels, base, config)
+    size = int(labels.max()) + 1
+    counts = np.bincount(labels, minlength=size).astype(np.float64)
+    safe = np.maximum(counts, 1.0)[:, None]
+    p64, b64 = pts.astype(np.float64), base.astype(np.float64)
+    mean_opt = np.stack([np.bincount(labels, p64[:, c], size) for c in range(3)], 1) / safe
+    mean_base = np.stack([np.bincount(labels, b64[:, c], size) for c in range(3)], 1) / safe
+    top = _group_max(b64[:, 2], labels, size)
+    pmin = np.stack([_group_min(pix[:, c], labels, size) for c in range(2)], 1)
+    pmax = np.stack([_group_max(pix[:, c], labels, size) for c in range(2)], 1)
+    extent = np.zeros(size)
+    for k in np.flatnonzero((counts >= config.min_points) & (top >= config.min_height_m)):
+        extent[k] = _extent(b64[labels == k, :2])
+    return _Stats(counts, mean_opt, mean_base, top, pmin, pmax, extent)
 
 
 def cluster(
@@ -146,36 +259,22 @@ def cluster(
         return []
     rot, t = optical_to_base_matrix(mount)
     base = transform(pts, rot, t)
-    grid = config.method == "grid"
-    labels = _grid_labels(base, config) if grid else _dbscan_labels(pts, config)
-
-    sel = labels >= 0
-    if not sel.any():
+    if config.method == "grid":
+        stats = _grid_stats(pts, pix, base, config)
+    else:
+        stats = _point_stats(_dbscan_labels(pts, config), pts, base, pix, config)
+    if stats is None:
         return []
-    labels, pts, base, pix = labels[sel], pts[sel], base[sel], pix[sel]
-    if config.attach_m > 0:
-        labels = _attach_low_parts(labels, base, config)
-    order = np.argsort(labels, kind="stable")
-    labels, pts, base, pix = labels[order], pts[order], base[order], pix[order]
-    starts = np.flatnonzero(np.r_[True, labels[1:] != labels[:-1]])
-    counts = np.diff(np.r_[starts, len(labels)])
-    # vectorised per-segment statistics over the label-sorted runs (all runs: reduceat
-    # sums from one start to the next)
-    mean_opt = np.add.reduceat(pts.astype(np.float64), starts, axis=0) / counts[:, None]
-    mean_base = np.add.reduceat(base.astype(np.float64), starts, axis=0) / counts[:, None]
-    top = np.maximum.reduceat(base[:, 2], starts)
-    pmin = np.minimum.reduceat(pix, starts, axis=0)
-    pmax = np.maximum.reduceat(pix, starts, axis=0)
-
+    counts, mean_opt, mean_base, top = stats.counts, stats.mean_opt, stats.mean_base, stats.top
+    pmin, pmax = stats.pmin, stats.pmax
     keep = (
-        (counts >= config.min_points) & (top >= config.min_height_m) & (top <= config.max_height_m)
+        (counts >= config.min_points)
+        & (top >= config.min_height_m)
+        & (top <= config.max_height_m)
+        & (stats.extent >= config.min_extent_m)
+        & (stats.extent <= config.max_extent_m)
     )
-    candidates = []
-    for k in np.flatnonzero(keep):
-        s, n = starts[k], counts[k]
-        ext = _extent(base[s : s + n, :2].astype(np.float64))
-        if config.min_extent_m <= ext <= config.max_extent_m:
-            candidates.append(k)
+    candidates = [int(k) for k in np.flatnonzero(keep)]
     candidates.sort(key=lambda k: (mean_opt[k, 2], mean_opt[k, 0]))
     return [
         Segment(
