@@ -103,3 +103,24 @@ def test_proposals_config_needs_a_model(tmp_path: Path) -> None:
     root = Path(__file__).resolve().parents[1]
     with pytest.raises(ConfigError, match="model is required"):
         load_config(root / "config/dry-run.toml", ["perception.kind=proposals"])
+
+
+def test_encoding_the_resized_depth_gives_the_same_scores(
+    pipeline: ProposalPipeline, five_people: DepthFrame
+) -> None:
+    from robotapp.perception.detector import resize_nearest
+    from robotapp.perception.encoding import jet_encode
+
+    result = pipeline.run(five_people)
+    meta = pipeline.detector.meta
+    full = jet_encode(five_people.depth, mode="fixed", min_m=0.5, max_m=8.0)
+    small = jet_encode(
+        resize_nearest(five_people.depth, meta.input_height, meta.input_width),
+        mode="fixed",
+        min_m=0.5,
+        max_m=8.0,
+    )
+    a = pipeline.detector.score(full, result.rois)
+    b = pipeline.detector.score(small, result.rois, source_size=(540, 960))
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])

@@ -43,7 +43,7 @@ from scipy import ndimage
 
 from drivers.types import CameraMount
 from robotapp.perception.detection_types import Segment
-from robotapp.perception.geometry import optical_to_base_matrix, transform
+from robotapp.perception.geometry import finite_rows, optical_to_base_matrix, transform
 
 METHODS = ("grid", "dbscan")
 
@@ -252,7 +252,7 @@ def cluster(
     pix = np.asarray(pixels).reshape(-1, 2)
     if len(pts) != len(pix):
         raise ValueError(f"{len(pts)} points but {len(pix)} pixels")
-    ok = np.isfinite(pts).all(axis=1)
+    ok = finite_rows(pts)
     if not ok.all():
         pts, pix = pts[ok], pix[ok]
     if len(pts) < max(1, config.min_points):

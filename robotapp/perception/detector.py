@@ -237,8 +237,9 @@ def decide(
 
 # -- the detector --------------------------------------------------------------------
 def session_options(config: DetectorConfig):  # -> onnxruntime.SessionOptions
-    """ONNX Runtime options from the config: ``threads`` intra-op threads, one
-    inter-op thread, sequential execution, all graph optimisations."""
+    """ONNX Runtime options from the config: ``threads`` intra-op threads (not
+    spinning when idle), one inter-op thread, sequential execution, all graph
+    optimisations."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
@@ -246,6 +247,9 @@ def session_options(config: DetectorConfig):  # -> onnxruntime.SessionOptions
     opts.inter_op_num_threads = 1
     opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    # no busy-waiting of the pool's threads after a run: on a 2-core laptop they would
+    # take the CPU from the next frame's proposals (and from the rest of the app)
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     return opts
 
 
@@ -284,16 +288,21 @@ class Detector:
         x = (small.astype(np.float32) - self._mean) * self._scale
         return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
 
-    def score(self, image_rgb: np.ndarray, rois: RoiSet) -> tuple[np.ndarray, np.ndarray]:
+    def score(
+        self, image_rgb: np.ndarray, rois: RoiSet, source_size: tuple[int, int] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Network outputs for ``rois`` on ``image_rgb`` (the colour-encoded depth image,
-        uint8 (H, W, 3) at depth-image resolution; ROIs in its pixels).
+        uint8 (H, W, 3) at depth-image resolution; ROIs in its pixels). With
+        ``source_size`` = (H, W), ``image_rgb`` is already at the model's input size
+        (encoded from the nearest-resized depth, which gives the same pixels as
+        resizing the encoded image) and (H, W) is the depth image's size.
 
         ROIs are scaled to the input by sx = W_in / W, sy = H_in / H and run in chunks
         of ``max_rois_per_batch``. Returns ``scores`` (R, 6) float32 and ``boxes``
         (R, 6, 4) float32 per class, decoded (module docstring) in depth-image pixels
         and clipped to [0, W] x [0, H].
         """
-        h, w = image_rgb.shape[:2]
+        h, w = source_size if source_size is not None else image_rgb.shape[:2]
         boxes_px = np.asarray(rois.boxes, np.float32).reshape(-1, 4)
         r = boxes_px.shape[0]
         if r == 0:
@@ -326,8 +335,10 @@ class Detector:
         to_world: Callable[[np.ndarray], np.ndarray],
         intrinsics: Intrinsics,
         distance_for_box: Callable[[np.ndarray], float | None] | None = None,
+        source_size: tuple[int, int] | None = None,
     ) -> list[Detection]:
-        """Detections of one frame (paper III-B), highest score first.
+        """Detections of one frame (paper III-B), highest score first (``source_size``:
+        see :meth:`score`).
 
         See :func:`decide` for the decision and :func:`place` for the position.
         Distance: the segment's centroid z (optical); for DSW ROIs (segment -1)
@@ -335,7 +346,7 @@ class Detector:
         for image-space evaluation; its positions are NaN - filter with
         ``math.isfinite(det.distance_m)`` before tracking).
         """
-        scores, boxes = self.score(image_rgb, rois)
+        scores, boxes = self.score(image_rgb, rois, source_size)
         decisions = decide(
             scores,
             boxes,

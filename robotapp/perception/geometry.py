@@ -67,18 +67,26 @@ def backproject(
     if d.ndim != 2 or d.size == 0:
         return empty
     sub = d[::step, ::step].astype(np.float32, copy=False)
+    flat = sub.ravel()
     with np.errstate(invalid="ignore"):
-        valid = np.isfinite(sub) & (sub > 0)
-    rows, cols = np.nonzero(valid)
-    if rows.size == 0:
+        idx = np.flatnonzero((flat > 0) & (flat < np.inf))  # NaN compares False
+    if idx.size == 0:
         return empty
-    z = sub[rows, cols]
-    u = (cols * step).astype(np.int32)
-    v = (rows * step).astype(np.int32)
-    x = (u.astype(np.float32) - np.float32(intrinsics.cx)) * z / np.float32(intrinsics.fx)
-    y = (v.astype(np.float32) - np.float32(intrinsics.cy)) * z / np.float32(intrinsics.fy)
-    points = np.stack([x, y, z], axis=1).astype(np.float32, copy=False)
-    return points, np.stack([u, v], axis=1)
+    width = sub.shape[1]
+    rows = idx // width
+    cols = idx - rows * width
+    z = flat[idx]
+    # per-column and per-row normalised coordinates, looked up instead of recomputed
+    xn = ((np.arange(width) * step - intrinsics.cx) / intrinsics.fx).astype(np.float32)
+    yn = ((np.arange(sub.shape[0]) * step - intrinsics.cy) / intrinsics.fy).astype(np.float32)
+    points = np.empty((idx.size, 3), np.float32)
+    points[:, 0] = xn[cols] * z
+    points[:, 1] = yn[rows] * z
+    points[:, 2] = z
+    pixels = np.empty((idx.size, 2), np.int32)
+    pixels[:, 0] = cols * step
+    pixels[:, 1] = rows * step
+    return points, pixels
 
 
 def optical_to_base_matrix(mount: CameraMount) -> tuple[np.ndarray, np.ndarray]:
@@ -130,3 +138,14 @@ def height_above_plane(points_optical: np.ndarray, plane: tuple[np.ndarray, floa
     n, d = plane
     p = np.asarray(points_optical).reshape(-1, 3)
     return p @ np.asarray(n, p.dtype if p.dtype == np.float32 else np.float64) + d
+
+
+def finite_rows(points: np.ndarray) -> np.ndarray:
+    """(N,) bool: the rows of an (N, 3) array whose three values are all finite.
+
+    np.isfinite(points @ 1): a non-finite value makes the row's sum non-finite (inf -
+    inf is NaN), and the product runs as one BLAS call, far quicker than
+    ``np.isfinite(points).all(axis=1)``'s reduction along the short axis.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.isfinite(points @ np.ones(points.shape[1], dtype=points.dtype))

@@ -30,7 +30,7 @@ import numpy as np
 import open3d as o3d
 
 from drivers.types import CameraMount
-from robotapp.perception.geometry import floor_plane_from_mount, height_above_plane
+from robotapp.perception.geometry import finite_rows, floor_plane_from_mount, height_above_plane
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,7 @@ def remove_ground(
     """
     config = config or GroundConfig()
     pts = np.asarray(points_optical, dtype=np.float32).reshape(-1, 3)
-    finite = np.isfinite(pts).all(axis=1)
+    finite = finite_rows(pts)
     calibrated = floor_plane_from_mount(mount)
     n_c, d_c = calibrated
 
@@ -155,7 +155,10 @@ def remove_ground(
         if len(seed) < max(3, config.min_inliers):
             reasons.append(f"{len(seed)} seed points left")
             break
-        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(seed))
+        # float64, contiguous: open3d converts float32 element by element (2.6 ms for 6000)
+        pcd = o3d.geometry.PointCloud(
+            o3d.utility.Vector3dVector(np.ascontiguousarray(seed, dtype=np.float64))
+        )
         _, idx = pcd.segment_plane(config.distance_m, 3, config.iterations)
         idx = np.asarray(idx, dtype=np.int64)
         if len(idx) < 3:

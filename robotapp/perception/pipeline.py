@@ -28,7 +28,7 @@ from drivers.options import option
 from drivers.types import DepthFrame
 from robotapp.perception.clustering import ClusterConfig, cluster
 from robotapp.perception.detection_types import Detection, RoiSet, Segment, StageTimes
-from robotapp.perception.detector import Detector, DetectorConfig
+from robotapp.perception.detector import Detector, DetectorConfig, resize_nearest
 from robotapp.perception.encoding import jet_encode
 from robotapp.perception.geometry import (
     backproject,
@@ -156,12 +156,18 @@ class ProposalPipeline:
         if len(rois):
             tick = perf_counter()
             lo, hi = self.encoding_range
-            mode = "minmax" if self.encoding == "jet-minmax" else "fixed"
-            image = jet_encode(frame.depth, mode=mode, min_m=lo, max_m=hi)
+            source = None
+            if self.encoding == "jet-minmax":  # min and max over the whole image
+                image = jet_encode(frame.depth, mode="minmax")
+            else:  # a fixed range: encode the depth already resized to the model's input
+                meta = self.detector.meta
+                small = resize_nearest(frame.depth, meta.input_height, meta.input_width)
+                image = jet_encode(small, mode="fixed", min_m=lo, max_m=hi)
+                source = frame.depth.shape[:2]
             times.ms["encoding"] = _ms(tick)
             tick = perf_counter()
             detections = self.detector.detect(
-                image, rois, segments, _to_world(frame), frame.intrinsics
+                image, rois, segments, _to_world(frame), frame.intrinsics, source_size=source
             )
             times.ms["detector"] = _ms(tick)
         return PipelineResult(detections, segments, rois, ground, times, notes)
