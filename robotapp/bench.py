@@ -13,8 +13,9 @@ JSON keys (docs/bench.md): ``proposals_ms.median``, ``proposals_ms.p95``,
 ``rois_per_frame.proposals``, ``rois_per_frame.dsw``, ``detector_ms.proposals.median``,
 ``detector_ms.dsw.median``, ``dsw_speedup`` (DSW detector time / proposal detector
 time, same model, same run), ``perception_ms.median`` (the whole per-frame
-pipeline), ``stages_ms`` (median of each stage), ``threads``, ``frames``, ``model``,
-``machine``.
+pipeline), ``stages_ms`` (median of each stage), ``clustering_ms.grid`` and
+``clustering_ms.dbscan`` (median ms and segments per frame of both clustering methods
+on the same points), ``threads``, ``frames``, ``model``, ``model_trained``, ``machine``.
 """
 
 from __future__ import annotations
@@ -116,6 +117,7 @@ def run_bench(
         result = dsw.run(frame)
         dsw_detector.append(result.times.ms.get("detector", 0.0))
         dsw_rois = len(result.rois)
+    clustering = _clustering_methods(rendered[warmup:], pipeline)
     det_median = float(np.median(detector))
     dsw_median = float(np.median(dsw_detector))
     return {
@@ -125,12 +127,37 @@ def run_bench(
         "dsw_speedup": round(dsw_median / det_median, 1) if det_median > 0 else None,
         "perception_ms": _stats(total),
         "stages_ms": {name: round(float(np.median(v)), 2) for name, v in stages.items()},
+        "clustering_ms": clustering,
         "threads": threads,
         "frames": len(total),
         "model": str(model),
         "model_trained": pipeline.detector.meta.trained,
         "machine": machine(),
     }
+
+
+def _clustering_methods(frames: list[Any], pipeline: Any, count: int = 10) -> dict[str, Any]:
+    """Both clustering methods on the same non-ground points: median ms and segments."""
+    from robotapp.perception.clustering import cluster
+    from robotapp.perception.geometry import backproject
+    from robotapp.perception.ground import remove_ground
+
+    out: dict[str, Any] = {}
+    for method in ("grid", "dbscan"):
+        config = dataclasses.replace(pipeline.cluster_config, method=method)
+        times, segments = [], []
+        for frame in frames[:count]:
+            points, pixels = backproject(frame.depth, frame.intrinsics, pipeline.config.point_step)
+            keep = remove_ground(points, frame.mount, pipeline.ground_config).keep_mask
+            started = time.perf_counter()
+            found = cluster(points[keep], pixels[keep], frame.mount, config)
+            times.append((time.perf_counter() - started) * 1e3)
+            segments.append(len(found))
+        out[method] = {
+            "median": round(float(np.median(times)), 2),
+            "segments_per_frame": round(float(np.mean(segments)), 1),
+        }
+    return out
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -160,9 +187,14 @@ def format_table(result: dict[str, Any]) -> str:
         ),
     ]
     stages = ", ".join(f"{k} {v}" for k, v in result["stages_ms"].items())
+    methods = ", ".join(
+        f"{k} {v['median']} ms ({v['segments_per_frame']} segments)"
+        for k, v in result["clustering_ms"].items()
+    )
     width = max(len(r[0]) for r in rows)
     lines = [f"{name:<{width}}  {value:>18}  {goal}" for name, value, goal in rows]
     lines.append(f"stages (median ms): {stages}")
+    lines.append(f"clustering methods (median): {methods}")
     lines.append(
         f"{result['frames']} frames, {result['threads']} threads, model "
         f"{'trained' if result['model_trained'] else 'UNTRAINED (timing only)'}, "

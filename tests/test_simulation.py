@@ -140,3 +140,20 @@ def test_simulate_command_and_bad_scenario(tmp_path: Path) -> None:
         timeout=120,
     )
     assert result.returncode == 2 and "then" in result.stderr
+
+
+async def test_the_proposal_pipeline_runs_in_the_app_worker(tmp_path: Path) -> None:
+    from robotapp.perception.untrained_model import build_untrained_model
+
+    model = build_untrained_model(tmp_path / "untrained.onnx")
+    app = sim_app(
+        scenario(tmp_path, duration=1.0),
+        "perception.kind=proposals",
+        f"perception.model={model}",
+        "perception.threads=1",
+    )
+    assert await asyncio.wait_for(app.run(), 120) == 0
+    assert app.worker.stats.processed == 10 and app.worker.stats.errors == 0
+    estimate = app.latest_estimate
+    assert estimate is not None
+    assert {"backproject", "ground", "clustering", "templates"} <= set(estimate.stage_ms)

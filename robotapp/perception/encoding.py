@@ -25,31 +25,10 @@ from typing import Literal
 
 import numpy as np
 
-
-def _jet_lut() -> np.ndarray:
-    """OpenCV's COLORMAP_JET as a (256, 3) uint8 RGB table.
-
-    For x = i / 255: r = clip(1.5 - |4x - 3|), g = clip(1.5 - |4x - 2|),
-    b = clip(1.5 - |4x - 1|), in float32 as OpenCV builds its table (an interpolation
-    of the 256 points at themselves, x 255, rounding half to even), so the entries that
-    land on .5 round as cv2.applyColorMap's do.
-    """
-    f32 = np.float32
-    x = np.arange(256, dtype=f32) * (f32(1.0) / f32(255))
-    dx = x[1:] - x[:-1]
-    channels = []
-    for centre in (3.0, 2.0, 1.0):
-        y = np.clip(1.5 - np.abs(4.0 * (np.arange(256) / 255.0) - centre), 0.0, 1.0).astype(f32)
-        lut = y.copy()
-        lut[1:] = y[:-1] + (dx * (y[1:] - y[:-1])) / dx
-        channels.append(np.rint(lut * f32(255)))
-    table = np.clip(np.stack(channels, axis=1), 0, 255).astype(np.uint8)
-    table.setflags(write=False)
-    return table
-
+from robotapp.datasets.colormap import jet_colormap
 
 #: (256, 3) uint8 RGB: OpenCV COLORMAP_JET, index 0 dark blue, 255 dark red.
-JET_LUT = _jet_lut()
+JET_LUT = jet_colormap()
 #: The default colour of pixels without a reading (jet's index 0, dark blue).
 INVALID_RGB = tuple(int(c) for c in JET_LUT[0])
 
