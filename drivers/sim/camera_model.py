@@ -29,31 +29,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drivers.frames import base_from_optical, rot_z
 from drivers.types import CameraMount, Intrinsics, Pose2D
-
-BASE_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-
-
-def rot_x(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def camera_pose(robot: Pose2D, mount: CameraMount) -> tuple[np.ndarray, np.ndarray]:
     """(R world_from_optical (3, 3), optical centre c (3,)) in the world frame."""
     base = rot_z(robot.yaw)
-    rotation = base @ rot_z(mount.yaw) @ rot_y(mount.pitch) @ rot_x(mount.roll) @ BASE_FROM_OPTICAL
-    centre = np.array([robot.x, robot.y, 0.0]) + base @ np.array([mount.x, mount.y, mount.z])
+    r_bo, t_bo = base_from_optical(mount)
+    rotation = base @ r_bo
+    centre = np.array([robot.x, robot.y, 0.0]) + base @ t_bo
     return rotation, centre
 
 

@@ -25,29 +25,10 @@ All functions are vectorised over (N, 3) row-vector arrays.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from drivers.frames import base_from_optical, rot_z
 from drivers.types import CameraMount, Intrinsics, Pose2D
-
-#: base_from_optical axes change B (columns: optical x, y, z in the base frame).
-BASE_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-
-
-def _rot_x(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rot_y(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def backproject(
@@ -92,13 +73,12 @@ def backproject(
 def optical_to_base_matrix(mount: CameraMount) -> tuple[np.ndarray, np.ndarray]:
     """(R_bo (3, 3), t_bo (3,)) with p_base = R_bo p_opt + t_bo,
     R_bo = Rz(yaw) Ry(pitch) Rx(roll) B, t_bo = (x, y, z) of the mount."""
-    rot = _rot_z(mount.yaw) @ _rot_y(mount.pitch) @ _rot_x(mount.roll) @ BASE_FROM_OPTICAL
-    return rot, np.array([mount.x, mount.y, mount.z], dtype=np.float64)
+    return base_from_optical(mount)
 
 
 def base_to_world_matrix(odom: Pose2D) -> tuple[np.ndarray, np.ndarray]:
     """(R_wb, t_wb) with p_world = R_wb p_base + t_wb, R_wb = Rz(yaw_r), t_wb = (x_r, y_r, 0)."""
-    return _rot_z(odom.yaw), np.array([odom.x, odom.y, 0.0], dtype=np.float64)
+    return rot_z(odom.yaw), np.array([odom.x, odom.y, 0.0], dtype=np.float64)
 
 
 def transform(points: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:

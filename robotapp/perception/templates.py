@@ -55,6 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drivers.frames import base_from_optical
 from drivers.types import CameraMount, Intrinsics
 from robotapp.perception.detection_types import RoiSet, Segment
 
@@ -132,20 +133,6 @@ class TemplateConfig:
 
 # -- geometry --------------------------------------------------------------------------------
 
-_BASE_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-
-
-def _optical_to_base(mount: CameraMount) -> tuple[np.ndarray, np.ndarray]:
-    """(R_bo, t_bo), p_base = R_bo p_opt + t_bo, R_bo = Rz(yaw) Ry(pitch) Rx(roll) B
-    (the convention of robotapp.perception.geometry and the simulator)."""
-    cr, sr = math.cos(mount.roll), math.sin(mount.roll)
-    cp, sp = math.cos(mount.pitch), math.sin(mount.pitch)
-    cy, sy = math.cos(mount.yaw), math.sin(mount.yaw)
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx @ _BASE_FROM_OPTICAL, np.array([mount.x, mount.y, mount.z])
-
 
 def _clip(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
     """Clip (..., 4) boxes to 0..width-1, 0..height-1 keeping every box >= 1 px."""
@@ -194,7 +181,7 @@ def local_templates(
     h_px = fy * cfg.person_height_m / z  # (S,) height of T1
 
     # Floor point under the centroid, back in the optical frame, projected.
-    rot, t = _optical_to_base(mount)
+    rot, t = base_from_optical(mount)
     base = cent @ rot.T + t
     base[:, 2] = 0.0
     floor = (base - t) @ rot
@@ -257,7 +244,7 @@ def _floor_row(d: float, intrinsics: Intrinsics, rot: np.ndarray, t: np.ndarray)
 
 @functools.lru_cache(maxsize=16)
 def _dsw_cached(intrinsics: Intrinsics, mount: CameraMount, cfg: TemplateConfig) -> RoiSet:
-    rot, t = _optical_to_base(mount)
+    rot, t = base_from_optical(mount)
     width, height = intrinsics.width, intrinsics.height
     n_rows = cfg.dsw_vertical_positions
     rows = np.arange(n_rows, dtype=np.float64) - (n_rows - 1) / 2.0
