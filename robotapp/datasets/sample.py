@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drivers.frames import base_from_optical
 from drivers.playback.recording import META_FILE, RecordingWriter
 from drivers.types import CameraMount, Intrinsics, Pose2D
 
@@ -197,25 +198,9 @@ def _camera_rays(intrinsics: Intrinsics, mount: CameraMount) -> _Rays:
     v = np.arange(intrinsics.height, dtype=np.float64)
     uu, vv = np.meshgrid((u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy)
     optical = np.stack([uu, vv, np.ones_like(uu)])  # x right, y down, z forward
-    base_from_optical = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-    rotation = _rot_z(mount.yaw) @ _rot_y(mount.pitch) @ _rot_x(mount.roll) @ base_from_optical
+    rotation, origin = base_from_optical(mount)
     d = np.einsum("ij,jhw->ihw", rotation, optical)
-    return _Rays(origin=np.array([mount.x, mount.y, mount.z]), d=d)
-
-
-def _rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def _rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return _Rays(origin=origin, d=d)
 
 
 def _plane(
