@@ -96,6 +96,41 @@ def _parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--json", default=None, metavar="OUT", help="also write the result here")
 
+    bench.add_argument(
+        "--report", default=None, metavar="DIR", help="also write bench.md and runtime.png here"
+    )
+
+    evaluate = sub.add_parser("evaluate", help="score the pipeline on labelled data, as the paper")
+    evaluate.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="RECORDING_OR_DATASET",
+        help="recordings with ground truth, MobilityAids folders or scenarios",
+    )
+    evaluate.add_argument("--model", default=None, metavar="FILE", help="ONNX detector")
+    evaluate.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="take [perception] options from this configuration",
+    )
+    evaluate.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE",
+        help="parameter file recorded with the result (tracker params later)",
+    )
+    evaluate.add_argument(
+        "--image-set",
+        default=None,
+        metavar="NAME",
+        help="MobilityAids ImageSets list to read (default: all images)",
+    )
+    evaluate.add_argument("--json", required=True, metavar="OUT", help="result file (JSON)")
+    evaluate.add_argument(
+        "--report", default=None, metavar="DIR", help="report.md and PNG plots here"
+    )
+
     dataset = sub.add_parser("dataset", help="dataset tools")
     dataset_sub = dataset.add_subparsers(
         dest="dataset_command", metavar="COMMAND", parser_class=_Parser, required=True
@@ -228,6 +263,82 @@ def _bench(args: argparse.Namespace) -> int:
     print(format_table(result))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    if args.report:
+        from robotapp.evaluation.report import write_bench_report
+
+        print(f"report: {write_bench_report(result, Path(args.report))}")
+    return EXIT_OK
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from robotapp.datasets.sample import default_cache_dir
+    from robotapp.evaluation.run import collect, open_source, score
+    from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
+    from robotapp.progress import Progress
+
+    options = ProposalPipelineConfig(model="")
+    if args.config:
+        config = _load(args.config, [])
+        if config is None:
+            return EXIT_USAGE
+        if config.perception.kind != "proposals":
+            print(
+                f'robotapp: error: {args.config}: [perception] kind must be "proposals"',
+                file=sys.stderr,
+            )
+            return EXIT_USAGE
+        options = config.perception.options
+    if args.model:
+        options = dataclasses.replace(options, model=str(Path(args.model).resolve()))
+    if not options.model or not Path(options.model).is_file():
+        print(
+            "robotapp: error: a detector model is needed (--model FILE, or [perception] "
+            f"model in --config); got {options.model!r}",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    params: dict[str, object] = {}
+    if args.params:
+        try:
+            params = {"file": args.params, "text": Path(args.params).read_text()}
+        except OSError as exc:
+            print(f"robotapp: error: --params {args.params}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+    cache = default_cache_dir()
+    sources = []
+    for name in args.inputs:
+        path = Path(name)
+        if not path.exists():
+            print(
+                f"robotapp: error: {path}: no such recording, dataset or scenario", file=sys.stderr
+            )
+            return EXIT_USAGE
+        try:
+            sources.append(open_source(path, args.image_set, cache))
+        except ValueError as exc:  # RecordingError, DatasetError, ScenarioError
+            print(f"robotapp: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+    pipeline = ProposalPipeline(options)
+    collected = collect(sources, pipeline, Progress("evaluate").update)
+    result = score(
+        collected,
+        options.model,
+        pipeline.detector.meta.trained,
+        {**params, "perception": dataclasses.asdict(options)},
+    )
+    Path(args.json).write_text(json.dumps(result, indent=2, default=str) + "\n")
+    det = result["detector"]
+    print(
+        f"{collected.frames} frames, {result['people']} people: detector MAP {det['map']}, "
+        f"framework MAP {result['framework']['raw']['map']}; written to {args.json}"
+    )
+    if args.report:
+        from robotapp.evaluation.report import write_report
+
+        print(f"report: {write_report(result, Path(args.report))}")
     return EXIT_OK
 
 
@@ -259,6 +370,8 @@ def main(argv: list[str] | None = None) -> int:
         return _simulate(args)
     if args.command == "bench":
         return _bench(args)
+    if args.command == "evaluate":
+        return _evaluate(args)
     config = _load(args.config, args.overrides)
     if config is None:
         return EXIT_USAGE

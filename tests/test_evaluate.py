@@ -1,0 +1,128 @@
+"""``robotapp evaluate`` end to end, and the scoring with oracle hypotheses."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from robotapp.evaluation.run import Collected, score
+from robotapp.evaluation.types import GtBox, Hypothesis
+from robotapp.perception.untrained_model import build_untrained_model
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = """
+name = "eval_small"
+duration_s = 0.6
+fps = 5.0
+seed = 1
+
+[sensor]
+width = 192
+height = 108
+fx = 108.1372
+fy = 108.1372
+cx = 95.95
+cy = 53.95
+
+[[people]]
+class = "crutches"
+path = [[3.0, 0.3], [3.0, 0.3]]
+speed_mps = 0.0
+"""
+
+
+def robotapp(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "robotapp", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_untrained_model(tmp_path_factory.mktemp("m") / "untrained.onnx")
+
+
+def test_evaluate_writes_every_key_and_the_report(tmp_path: Path, model: Path) -> None:
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    out, report = tmp_path / "eval.json", tmp_path / "report"
+    result = robotapp(
+        "evaluate", str(scene), "--model", str(model), "--json", str(out), "--report", str(report)
+    )
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert data["frames"] == 3 and data["people"] == 1
+    assert set(data["detector"]["ap"]) == {
+        "pedestrian",
+        "wheelchair",
+        "push_wheelchair",
+        "crutches",
+        "walker",
+    }
+    assert data["mot"] is None and data["framework"]["kf"] is None  # no tracker yet
+    assert set(data["by_distance"]) == {"3", "4", "5", "6", "7", "10"}
+    assert data["model_trained"] is False and data["data"].startswith("synthetic world")
+    assert (report / "report.md").read_text().count("untrained") >= 1
+
+
+def test_evaluate_refuses_bad_input(tmp_path: Path, model: Path) -> None:
+    missing = robotapp(
+        "evaluate",
+        str(tmp_path / "none"),
+        "--model",
+        str(model),
+        "--json",
+        str(tmp_path / "x.json"),
+    )
+    assert missing.returncode == 2 and "no such" in missing.stderr
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    no_model = robotapp("evaluate", str(scene), "--json", str(tmp_path / "x.json"))
+    assert no_model.returncode == 2 and "model" in no_model.stderr
+
+
+def test_oracle_hypotheses_score_perfectly() -> None:
+    gts = [
+        GtBox(f, cls, (10.0 * i, 5.0, 10.0 * i + 8, 60.0), False, 2.0 + i, i, (2.0 + i, 0.0))
+        for f in range(4)
+        for i, cls in enumerate(("pedestrian", "walker", "crutches"))
+    ]
+    hyps = [Hypothesis(g.frame, g.cls, g.box, 0.95, g.distance_m, None, g.world) for g in gts]
+    collected = Collected(
+        visible=gts,
+        amodal=gts,
+        hypotheses=hyps,
+        frames=4,
+        people={("s", i) for i in range(3)},
+        sources=["oracle"],
+    )
+    result = score(collected, "oracle", True, {})
+    assert result["detector"]["map"] == pytest.approx(1.0)
+    assert result["framework"]["raw"]["map"] == pytest.approx(1.0)
+    assert result["framework"]["raw"]["recall"] == pytest.approx(1.0)
+    assert result["by_distance"]["3"] == pytest.approx(1.0)
+    matrix = result["confusion"]["matrix"]
+    assert matrix[1][1] == 4 and matrix[5][5] == 4 and matrix[0][0] == 0
+
+
+def test_bench_report(tmp_path: Path) -> None:
+    result = robotapp(
+        "bench",
+        "--frames",
+        "2",
+        "--report",
+        str(tmp_path / "b"),
+        "--json",
+        str(tmp_path / "b.json"),
+    )
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "b" / "bench.md").exists() and (tmp_path / "b" / "runtime.png").exists()
+    assert json.loads((tmp_path / "b.json").read_text())["rois_per_frame"]["dsw"] > 25000
