@@ -3,6 +3,33 @@
 from __future__ import annotations
 
 import asyncio
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: A small sensor (a fifth of qHD) for scenario files in tests: fast to render.
+SMALL_SENSOR = """
+[sensor]
+width = 192
+height = 108
+fx = 108.1372
+fy = 108.1372
+cx = 95.95
+cy = 53.95
+"""
+
+
+def run_robotapp(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    """``python -m robotapp ARGS`` from the project root, output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "robotapp", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 class ManualClock:

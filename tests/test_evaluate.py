@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -12,6 +10,7 @@ import pytest
 from robotapp.evaluation.run import Collected, score
 from robotapp.evaluation.types import GtBox, Hypothesis
 from robotapp.perception.untrained_model import build_untrained_model
+from tests.helpers import SMALL_SENSOR, run_robotapp
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = """
@@ -20,29 +19,12 @@ duration_s = 0.6
 fps = 5.0
 seed = 1
 
-[sensor]
-width = 192
-height = 108
-fx = 108.1372
-fy = 108.1372
-cx = 95.95
-cy = 53.95
-
+{sensor}
 [[people]]
 class = "crutches"
 path = [[3.0, 0.3], [3.0, 0.3]]
 speed_mps = 0.0
-"""
-
-
-def robotapp(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "robotapp", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+""".replace("{sensor}", SMALL_SENSOR)
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +36,7 @@ def test_evaluate_writes_every_key_and_the_report(tmp_path: Path, model: Path) -
     scene = tmp_path / "scene.toml"
     scene.write_text(SCENE)
     out, report = tmp_path / "eval.json", tmp_path / "report"
-    result = robotapp(
+    result = run_robotapp(
         "evaluate", str(scene), "--model", str(model), "--json", str(out), "--report", str(report)
     )
     assert result.returncode == 0, result.stderr
@@ -74,7 +56,7 @@ def test_evaluate_writes_every_key_and_the_report(tmp_path: Path, model: Path) -
 
 
 def test_evaluate_refuses_bad_input(tmp_path: Path, model: Path) -> None:
-    missing = robotapp(
+    missing = run_robotapp(
         "evaluate",
         str(tmp_path / "none"),
         "--model",
@@ -85,7 +67,7 @@ def test_evaluate_refuses_bad_input(tmp_path: Path, model: Path) -> None:
     assert missing.returncode == 2 and "no such" in missing.stderr
     scene = tmp_path / "scene.toml"
     scene.write_text(SCENE)
-    no_model = robotapp("evaluate", str(scene), "--json", str(tmp_path / "x.json"))
+    no_model = run_robotapp("evaluate", str(scene), "--json", str(tmp_path / "x.json"))
     assert no_model.returncode == 2 and "model" in no_model.stderr
 
 
@@ -114,7 +96,7 @@ def test_oracle_hypotheses_score_perfectly() -> None:
 
 
 def test_bench_report(tmp_path: Path) -> None:
-    result = robotapp(
+    result = run_robotapp(
         "bench",
         "--frames",
         "2",

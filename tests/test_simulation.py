@@ -11,6 +11,7 @@ from drivers.clock import VirtualClock
 from robotapp.app import App
 from robotapp.config import ConfigError, load_config
 from robotapp.systemd import Notifier
+from tests.helpers import SMALL_SENSOR
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -20,14 +21,7 @@ duration_s = {duration}
 fps = 10.0
 seed = 2
 
-[sensor]
-width = 192
-height = 108
-fx = 108.1372
-fy = 108.1372
-cx = 95.95
-cy = 53.95
-
+{sensor}
 [[walls]]
 from = [6.0, -3.0]
 to = [6.0, 3.0]
@@ -43,7 +37,7 @@ then = "{then}"
 
 def scenario(tmp_path: Path, duration: float = 4.0, then: str = "stay") -> Path:
     path = tmp_path / "scene.toml"
-    path.write_text(SCENE.format(duration=duration, then=then))
+    path.write_text(SCENE.format(duration=duration, then=then, sensor=SMALL_SENSOR))
     return path
 
 
@@ -131,7 +125,7 @@ def test_simulate_command_and_bad_scenario(tmp_path: Path) -> None:
     assert good.returncode == 0, good.stdout + good.stderr
     assert "camera stream ended" in good.stdout
     bad = tmp_path / "bad.toml"
-    bad.write_text(SCENE.format(duration=1.0, then="dance"))
+    bad.write_text(SCENE.format(duration=1.0, then="dance", sensor=SMALL_SENSOR))
     result = subprocess.run(
         [sys.executable, "-m", "robotapp", "simulate", str(bad)],
         cwd=ROOT,

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,6 +11,7 @@ import pytest
 from robotapp.datasets.dataset_synth import synth_dataset
 from robotapp.datasets.mobilityaids import MobilityAidsReader
 from robotapp.datasets.recording_dataset import RecordingDataset
+from tests.helpers import SMALL_SENSOR, run_robotapp
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,14 +21,7 @@ duration_s = 1.0
 fps = 10.0
 seed = 4
 
-[sensor]
-width = 192
-height = 108
-fx = 108.1372
-fy = 108.1372
-cx = 95.95
-cy = 53.95
-
+{sensor}
 [[walls]]
 from = [-1.0, 2.5]
 to = [10.0, 2.5]
@@ -43,17 +35,7 @@ speed_mps = 0.8
 class = "wheelchair"
 path = [[4.0, -1.0], [4.0, -1.0]]
 speed_mps = 0.0
-"""
-
-
-def robotapp(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "robotapp", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+""".replace("{sensor}", SMALL_SENSOR)
 
 
 def digest(folder: Path) -> dict[str, str]:
@@ -73,7 +55,7 @@ def small_scenario(tmp_path: Path) -> Path:
 
 def test_synth_writes_a_recording_with_ground_truth(tmp_path: Path, small_scenario: Path) -> None:
     out = tmp_path / "rec"
-    result = robotapp("synth", str(small_scenario), "-o", str(out))
+    result = run_robotapp("synth", str(small_scenario), "-o", str(out))
     assert result.returncode == 0, result.stderr
     assert "10 frames" in result.stdout
     dataset = RecordingDataset(out)
@@ -89,18 +71,20 @@ def test_same_scenario_and_seed_give_identical_png_bytes(
     tmp_path: Path, small_scenario: Path
 ) -> None:
     for name in ("a", "b"):
-        assert robotapp("synth", str(small_scenario), "-o", str(tmp_path / name)).returncode == 0
+        assert (
+            run_robotapp("synth", str(small_scenario), "-o", str(tmp_path / name)).returncode == 0
+        )
     a, b = digest(tmp_path / "a" / "depth"), digest(tmp_path / "b" / "depth")
     assert a == b and len(a) == 10
     other = small_scenario.read_text().replace("seed = 4", "seed = 5")
     small_scenario.write_text(other)
-    assert robotapp("synth", str(small_scenario), "-o", str(tmp_path / "c")).returncode == 0
+    assert run_robotapp("synth", str(small_scenario), "-o", str(tmp_path / "c")).returncode == 0
     assert digest(tmp_path / "c" / "depth") != a
 
 
 def test_synth_mobilityaids_layout_reads_back(tmp_path: Path, small_scenario: Path) -> None:
     out = tmp_path / "ma"
-    result = robotapp("synth", str(small_scenario), "-o", str(out), "--format", "mobilityaids")
+    result = run_robotapp("synth", str(small_scenario), "-o", str(out), "--format", "mobilityaids")
     assert result.returncode == 0, result.stderr
     first_line = next((out / "Annotations_DepthJet").glob("*.yml")).read_text().splitlines()[0]
     assert first_line == "%YAML:1.0"
@@ -124,7 +108,7 @@ def test_bad_scenarios_exit_2_naming_the_key(
 ) -> None:
     old, new, key = BAD[case]
     small_scenario.write_text(small_scenario.read_text().replace(old, new, 1))
-    result = robotapp("synth", str(small_scenario), "-o", str(tmp_path / "x"))
+    result = run_robotapp("synth", str(small_scenario), "-o", str(tmp_path / "x"))
     assert result.returncode == 2, result.stdout + result.stderr
     assert key in result.stderr and str(small_scenario) in result.stderr
     assert not (tmp_path / "x").exists()
@@ -155,7 +139,7 @@ def test_dataset_synth_splits_and_is_the_same_with_workers(tmp_path: Path) -> No
 
 
 def test_dataset_synth_cli(tmp_path: Path) -> None:
-    result = robotapp(
+    result = run_robotapp(
         "dataset",
         "synth",
         "--out",
@@ -174,5 +158,6 @@ def test_dataset_synth_cli(tmp_path: Path) -> None:
     assert len(recordings) == 2
     assert all(len(RecordingDataset(r)) == 3 for r in recordings)
     assert (
-        robotapp("dataset", "synth", "--out", str(tmp_path / "e"), "--frames", "0").returncode == 2
+        run_robotapp("dataset", "synth", "--out", str(tmp_path / "e"), "--frames", "0").returncode
+        == 2
     )
