@@ -6,18 +6,12 @@ from __future__ import annotations
 
 import math
 
+import motmetrics as mm  # the dev extra installs it: a missing reference is a failure
 import numpy as np
 import pytest
 from scipy.spatial.distance import cdist
 
 from robotapp.evaluation.mot import MotFrame, clear_mot
-
-try:  # dev/test dependency only: the reference implementation
-    import motmetrics as mm
-except ImportError:  # pragma: no cover
-    mm = None
-
-needs_mm = pytest.mark.skipif(mm is None, reason="py-motmetrics not installed")
 
 RADIUS = 0.5
 
@@ -142,7 +136,6 @@ def assert_same_as_motmetrics(frames: list[MotFrame], radius: float) -> None:
     assert ours.motp == pytest.approx(ref["motp"], abs=1e-9)
 
 
-@needs_mm
 @pytest.mark.parametrize("seed", range(12))
 def test_matches_motmetrics_on_synthetic_sequences(seed: int) -> None:
     frames = make_sequence(seed)
@@ -152,13 +145,11 @@ def test_matches_motmetrics_on_synthetic_sequences(seed: int) -> None:
     assert_same_as_motmetrics(frames, RADIUS)
 
 
-@needs_mm
 @pytest.mark.parametrize("radius", [0.2, 0.35, 1.0, 2.5])
 def test_matches_motmetrics_for_other_radii(radius: float) -> None:
     assert_same_as_motmetrics(make_sequence(100 + int(radius * 10), people=8), radius)
 
 
-@needs_mm
 def test_matches_motmetrics_in_crowds() -> None:
     """Many people in a small area: many competing pairs inside the radius."""
     rng = np.random.default_rng(7)
@@ -180,7 +171,6 @@ def test_matches_motmetrics_in_crowds() -> None:
     assert_same_as_motmetrics(frames, RADIUS)
 
 
-@needs_mm
 def test_matches_motmetrics_on_hand_made_cases() -> None:
     for frames in (
         swap_sequence(),

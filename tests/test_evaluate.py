@@ -108,3 +108,17 @@ def test_bench_report(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "b" / "bench.md").exists() and (tmp_path / "b" / "runtime.png").exists()
     assert json.loads((tmp_path / "b.json").read_text())["rois_per_frame"]["dsw"] > 25000
+
+
+def test_an_unreadable_frame_is_skipped_and_named(tmp_path: Path, model: Path) -> None:
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    rec = tmp_path / "rec"
+    assert run_robotapp("synth", str(scene), "-o", str(rec)).returncode == 0
+    (rec / "depth" / "000001.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    out = tmp_path / "eval.json"
+    result = run_robotapp("evaluate", str(rec), "--model", str(model), "--json", str(out))
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert data["frames"] == 2
+    assert len(data["skipped_frames"]) == 1 and "000001" in data["skipped_frames"][0]

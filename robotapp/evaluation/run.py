@@ -23,6 +23,7 @@ tracker (a later issue): they are reported as missing (None), never faked.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -43,6 +44,8 @@ from robotapp.perception.types import CLASSES
 
 DISTANCE_BINS = (3, 4, 5, 6, 7, 10)
 
+log = logging.getLogger("robotapp.evaluation")
+
 
 @dataclasses.dataclass
 class Collected:
@@ -54,6 +57,7 @@ class Collected:
     frames: int = 0
     people: set[tuple[str, int]] = dataclasses.field(default_factory=set)
     sources: list[str] = dataclasses.field(default_factory=list)
+    skipped: list[str] = dataclasses.field(default_factory=list)  # unreadable frames, why
 
 
 def _difficult(box: tuple[float, float, float, float], fraction: float | None) -> bool:
@@ -101,7 +105,12 @@ def collect(
         out.sources.append(description)
         for index, frame in enumerate(dataset):
             k = out.frames
-            depth = frame.load_depth()
+            try:
+                depth = frame.load_depth()
+            except ValueError as exc:  # RecordingError / DatasetError: name the file, go on
+                log.warning("frame %s skipped: %s", frame.name, exc)
+                out.skipped.append(f"{description}: {frame.name}: {exc}")
+                continue
             odom = frame.odom or Pose2D()
             depth_frame = DepthFrame(
                 k, float(frame.stamp or 0.0), depth, frame.intrinsics, mount, odom, frame.stamp
@@ -192,6 +201,7 @@ def score(
             "matrix": np.asarray(confusion).astype(int).tolist(),
         },
         "frames": collected.frames,
+        "skipped_frames": collected.skipped,
         "people": len(collected.people),
         "data": "; ".join(collected.sources),
         "model": model,
