@@ -131,6 +131,74 @@ def _parser() -> argparse.ArgumentParser:
         "--report", default=None, metavar="DIR", help="report.md and PNG plots here"
     )
 
+    train = sub.add_parser(
+        "train",
+        help="train the Fast R-CNN detector (extra 'train': torch) and export it to ONNX",
+        description="Train GoogLeNet-xxs Fast R-CNN on recordings or MobilityAids folders; "
+        "runs under torchrun --nproc-per-node N as well (docs/training.md).",
+    )
+    train.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        metavar="DIR",
+        help="training data: a recording, a MobilityAids folder, or a folder above recordings "
+        "(repeatable)",
+    )
+    train.add_argument("--out", required=True, metavar="MODEL.onnx", help="exported model")
+    train.add_argument(
+        "--val",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="validation data, same kinds (repeatable); MAP every --val-every iterations",
+    )
+    train.add_argument(
+        "--image-set",
+        default="train",
+        metavar="NAME",
+        help="MobilityAids ImageSets list of --data (if present; default train)",
+    )
+    train.add_argument(
+        "--val-image-set",
+        default="val",
+        metavar="NAME",
+        help="MobilityAids ImageSets list of --val (if present; default val)",
+    )
+    train.add_argument("--iterations", type=int, default=20000, metavar="N")
+    train.add_argument("--images-per-batch", type=int, default=2, metavar="N")
+    train.add_argument("--rois-per-batch", type=int, default=128, metavar="R")
+    train.add_argument("--lr", type=float, default=0.001, help="SGD learning rate (paper 0.001)")
+    train.add_argument("--momentum", type=float, default=0.9, help="SGD momentum (paper 0.9)")
+    train.add_argument(
+        "--lr-step",
+        type=float,
+        default=0.75,
+        metavar="F",
+        help="multiply the rate by 0.1 after this fraction of the iterations",
+    )
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--val-every", type=int, default=1000, metavar="K")
+    train.add_argument(
+        "--val-frames",
+        type=int,
+        default=200,
+        metavar="N",
+        help="validation frames scored (spread over --val)",
+    )
+    train.add_argument("--checkpoint-every", type=int, default=500, metavar="K")
+    train.add_argument(
+        "--checkpoint-dir", default=None, metavar="DIR", help="default: MODEL.onnx.ckpt/"
+    )
+    train.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    train.add_argument("--threads", type=int, default=2, help="torch and onnxruntime threads")
+    train.add_argument(
+        "--encoding",
+        choices=("fixed", "minmax"),
+        default="fixed",
+        help="jet over 0.5-8 m (default) or per-frame min-max (the authors')",
+    )
+
     dataset = sub.add_parser("dataset", help="dataset tools")
     dataset_sub = dataset.add_subparsers(
         dest="dataset_command", metavar="COMMAND", parser_class=_Parser, required=True
@@ -342,6 +410,69 @@ def _evaluate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _train(args: argparse.Namespace) -> int:
+    try:
+        from robotapp.train.data import Encoding, TrainDataError
+        from robotapp.train.trainer import TrainConfig, train
+    except ImportError as exc:
+        print(
+            f"robotapp: error: training needs torch ({exc}); install the extra: "
+            "pip install -e '.[train]'",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    from robotapp.progress import Progress
+
+    setup_logging("INFO")
+    try:
+        config = TrainConfig(
+            iterations=args.iterations,
+            images_per_batch=args.images_per_batch,
+            rois_per_batch=args.rois_per_batch,
+            lr=args.lr,
+            momentum=args.momentum,
+            lr_step=args.lr_step,
+            seed=args.seed,
+            val_every=args.val_every,
+            val_frames=args.val_frames,
+            checkpoint_every=args.checkpoint_every,
+            threads=args.threads,
+            encoding=Encoding(mode=args.encoding),
+        )
+    except ValueError as exc:
+        print(f"robotapp: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    bar = Progress("train", unit="iterations")
+    try:
+        summary = train(
+            args.data,
+            args.out,
+            config,
+            val=args.val,
+            image_set=args.image_set,
+            val_image_set=args.val_image_set,
+            checkpoint_dir=args.checkpoint_dir,
+            resume=args.resume,
+            progress=bar.update,
+        )
+    except (TrainDataError, ValueError) as exc:
+        print(f"robotapp: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if int(os.environ.get("RANK", "0")) == 0:
+        best = summary["best_validation"]
+        print(
+            f"trained {summary['iterations']} iterations in {summary['wall_s']} s on "
+            f"{summary['train_frames']} frames; "
+            + (
+                f"best validation MAP {best['map']:.4f} at iteration {best['iteration']}; "
+                if best
+                else "no validation data; "
+            )
+            + f"model written to {args.out}"
+        )
+    return EXIT_OK
+
+
 def _simulate(args: argparse.Namespace) -> int:
     config_path = args.config or str(Path(__file__).resolve().parents[1] / "config" / "sim.toml")
     scenario = Path(args.scenario).resolve()
@@ -372,6 +503,8 @@ def main(argv: list[str] | None = None) -> int:
         return _bench(args)
     if args.command == "evaluate":
         return _evaluate(args)
+    if args.command == "train":
+        return _train(args)
     config = _load(args.config, args.overrides)
     if config is None:
         return EXIT_USAGE

@@ -20,7 +20,8 @@ class Progress:
         self._last_decile = -1
         self._last_draw = 0.0
 
-    def update(self, done: int, total: int) -> None:
+    def update(self, done: int, total: int, extra: str = "") -> None:
+        """Redraw with ``done`` of ``total``; ``extra`` (e.g. "loss 0.41") follows the ETA."""
         now = time.perf_counter()
         elapsed = now - self.started
         rate = done / elapsed if elapsed > 0 else 0.0
@@ -29,7 +30,7 @@ class Progress:
         filled = int(30 * fraction)
         line = (
             f"{self.label} [{'#' * filled}{'.' * (30 - filled)}] {done}/{total} {self.unit} "
-            f"{rate:.1f}/s ETA {eta:.0f} s"
+            f"{rate:.1f}/s ETA {eta:.0f} s" + (f" {extra}" if extra else "")
         )
         if self.tty:
             if now - self._last_draw > 0.1 or done == total:

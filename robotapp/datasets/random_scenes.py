@@ -3,7 +3,8 @@
 Scene i of a dataset with seed S is drawn from numpy's generator seeded with
 (S, i), so any scene can be regenerated alone. Each scene is a short clip in a
 corridor-like room (side walls 2-3.5 m from the axis, sometimes an end wall),
-with 0-4 boxes of clutter, and one to four people:
+with 0-5 pieces of clutter (:data:`CLUTTER`: crates, and coat stands, carts and drip
+stands about as tall and narrow as a person), and one to four people:
 
 - the first person's class cycles through the five classes (scene i has class
   i mod 5), so the classes are balanced; the others are drawn uniformly;
@@ -69,6 +70,30 @@ def _person(rng: np.random.Generator, pid: int, cls: str, duration: float) -> Pe
     )
 
 
+#: Clutter kinds, (width, depth, height) ranges in metres: low crates, and objects
+#: about as tall and narrow as a person (coat stands, carts, drip stands), so the
+#: detector must learn more than "a tall blob is a person".
+CLUTTER: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float]]] = {
+    "crate": ((0.3, 1.0), (0.3, 1.0), (0.4, 1.3)),
+    "coat_stand": ((0.25, 0.5), (0.25, 0.5), (1.6, 1.95)),
+    "cart": ((0.5, 0.8), (0.8, 1.3), (0.85, 1.15)),
+    "drip_stand": ((0.08, 0.2), (0.08, 0.2), (1.5, 2.0)),
+}
+
+
+def _clutter(rng: np.random.Generator, half_width: float) -> BoxSpec:
+    kind = list(CLUTTER)[int(rng.integers(0, len(CLUTTER)))]
+    (w0, w1), (d0, d1), (h0, h1) = CLUTTER[kind]
+    return BoxSpec(
+        center=(
+            float(rng.uniform(1.0, 10.0)),
+            float(rng.uniform(-half_width + 0.3, half_width - 0.3)),
+        ),
+        size=(float(rng.uniform(w0, w1)), float(rng.uniform(d0, d1)), float(rng.uniform(h0, h1))),
+        yaw=float(rng.uniform(0, math.pi)),
+    )
+
+
 def random_scenario(seed: int, index: int, frames: int, fps: float = 5.0) -> Scenario:
     """Scene ``index`` of a dataset with ``seed``: ``frames`` frames at ``fps``."""
     rng = np.random.default_rng([seed, index])
@@ -81,21 +106,7 @@ def random_scenario(seed: int, index: int, frames: int, fps: float = 5.0) -> Sce
     if rng.random() < 0.5:
         end = float(rng.uniform(8.0, 13.0))
         walls.append(WallSpec((end, -half_width), (end, half_width), 2.5))
-    boxes = tuple(
-        BoxSpec(
-            center=(
-                float(rng.uniform(1.5, 10.0)),
-                float(rng.uniform(-half_width + 0.4, half_width - 0.4)),
-            ),
-            size=(
-                float(rng.uniform(0.3, 1.0)),
-                float(rng.uniform(0.3, 1.0)),
-                float(rng.uniform(0.4, 1.3)),
-            ),
-            yaw=float(rng.uniform(0, math.pi)),
-        )
-        for _ in range(int(rng.integers(0, 5)))
-    )
+    boxes = tuple(_clutter(rng, half_width) for _ in range(int(rng.integers(0, 6))))
     classes = [PERSON_CLASSES[index % len(PERSON_CLASSES)]]
     classes += [str(rng.choice(PERSON_CLASSES)) for _ in range(int(rng.integers(0, 4)))]
     people = tuple(_person(rng, pid + 1, cls, duration) for pid, cls in enumerate(classes))

@@ -1,0 +1,278 @@
+"""Training (issue 6): RoI Align = ONNX RoiAlign, the network, ROI sampling, the loss,
+the ONNX export against torch, and a few real iterations through ``robotapp train``
+(one process, resumed, two gloo processes under torchrun, MobilityAids layout)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+from onnx import TensorProto, helper
+
+torch = pytest.importorskip("torch", reason="the 'train' extra (torch) is not installed")
+
+from robotapp.datasets.dataset_synth import synth_dataset  # noqa: E402
+from robotapp.perception.detector import (  # noqa: E402
+    Detector,
+    DetectorConfig,
+    box_iou,
+    decode_deltas,
+)
+from robotapp.perception.model_meta import ModelMeta  # noqa: E402
+from robotapp.perception.untrained_model import BBOX_MEANS, BBOX_STDS  # noqa: E402
+from robotapp.train.data import TrainDataError, find_sources  # noqa: E402
+from robotapp.train.export import to_onnx  # noqa: E402
+from robotapp.train.network import FastRCNN, count_layers  # noqa: E402
+from robotapp.train.roi_align import roi_align  # noqa: E402
+from robotapp.train.sampling import SamplingConfig, box_targets, sample_rois  # noqa: E402
+from robotapp.train.trainer import TrainConfig, fast_rcnn_loss, model_meta  # noqa: E402
+from tests.helpers import ROOT, run_robotapp  # noqa: E402
+
+
+def _random_rois(rng: np.random.Generator, n: int, w: float, h: float) -> np.ndarray:
+    a = rng.uniform([-30, -30], [w + 30, h + 30], (n, 2))
+    b = rng.uniform([-30, -30], [w + 30, h + 30], (n, 2))
+    boxes = np.concatenate([np.minimum(a, b), np.maximum(a, b)], 1)
+    boxes[:4] = [[0, 0, 0.3, 0.2], [w - 1, h - 1, w + 40, h + 40], [5, 5, 5, 5], [0, 0, w, h]]
+    return boxes.astype(np.float32)
+
+
+def _onnx_roi_align(feat: np.ndarray, rois: np.ndarray, out: int, scale: float) -> np.ndarray:
+    node = helper.make_node(
+        "RoiAlign",
+        ["x", "boxes", "idx"],
+        ["y"],
+        mode="avg",
+        output_height=out,
+        output_width=out,
+        sampling_ratio=2,
+        spatial_scale=scale,
+        coordinate_transformation_mode="half_pixel",
+    )
+    graph = helper.make_graph(
+        [node],
+        "g",
+        [
+            helper.make_tensor_value_info("x", TensorProto.FLOAT, list(feat.shape)),
+            helper.make_tensor_value_info("boxes", TensorProto.FLOAT, ["R", 4]),
+            helper.make_tensor_value_info("idx", TensorProto.INT64, ["R"]),
+        ],
+        [helper.make_tensor_value_info("y", TensorProto.FLOAT, None)],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    return sess.run(
+        None, {"x": feat, "boxes": rois[:, 1:].copy(), "idx": rois[:, 0].astype(np.int64)}
+    )[0]
+
+
+def test_roi_align_equals_onnx_roialign_including_boxes_off_the_map() -> None:
+    rng = np.random.default_rng(1)
+    feat = rng.standard_normal((2, 5, 9, 13)).astype(np.float32)
+    boxes = _random_rois(rng, 60, 13 * 16, 9 * 16)
+    rois = np.concatenate([rng.integers(0, 2, (60, 1)).astype(np.float32), boxes], 1)
+    ours = roi_align(torch.from_numpy(feat), torch.from_numpy(rois), (6, 6), 1 / 16, 2).numpy()
+    np.testing.assert_allclose(ours, _onnx_roi_align(feat, rois, 6, 1 / 16), atol=1e-5)
+
+
+def test_roi_align_passes_gradients_to_the_features() -> None:
+    feat = torch.randn(1, 3, 8, 8, requires_grad=True)
+    rois = torch.tensor([[0.0, 16.0, 16.0, 80.0, 96.0]])
+    roi_align(feat, rois, (2, 2), 1 / 16, 2).sum().backward()
+    assert feat.grad is not None and feat.grad.abs().sum() > 0
+
+
+def test_network_is_googlenet_xxs_with_21_conv_and_6_max_pool_layers() -> None:
+    model = FastRCNN()
+    assert count_layers(model) == (21, 6)
+    logits, deltas = model(torch.zeros(1, 3, 270, 480), torch.tensor([[0.0, 10, 10, 60, 150]]))
+    assert logits.shape == (1, 6) and deltas.shape == (1, 24)
+    assert model.backbone(torch.zeros(1, 3, 270, 480)).shape == (1, 64, 17, 30)
+
+
+def _randomised_model() -> FastRCNN:
+    torch.manual_seed(3)
+    model = FastRCNN()
+    with torch.no_grad():
+        for m in model.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+                m.weight.uniform_(0.5, 1.5)
+                m.bias.uniform_(-0.2, 0.2)
+        model.bbox.weight.normal_(0, 0.05)
+    return model.eval()
+
+
+def test_onnx_export_agrees_with_torch_to_1e4_and_meets_the_model_contract(
+    tmp_path: Path,
+) -> None:
+    model = _randomised_model()
+    meta = model_meta(TrainConfig(), "test export")
+    path = to_onnx(model, meta, tmp_path / "m.onnx", {"iterations": 0})
+    onnx.checker.check_model(str(path))
+    ops = [n.op_type for n in onnx.load(str(path)).graph.node]
+    assert ops.count("Conv") == 21 and ops.count("MaxPool") == 6 and "RoiAlign" in ops
+    rng = np.random.default_rng(0)
+    image = rng.standard_normal((1, 3, 270, 480)).astype(np.float32)
+    rois = np.concatenate([np.zeros((300, 1), np.float32), _random_rois(rng, 300, 480, 270)], 1)
+    with torch.no_grad():
+        logits, deltas = model(torch.from_numpy(image), torch.from_numpy(rois))
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    scores, onnx_deltas = session.run(None, {"image": image, "rois": rois})
+    np.testing.assert_allclose(scores, torch.softmax(logits, 1).numpy(), atol=1e-4)
+    np.testing.assert_allclose(onnx_deltas, deltas.numpy(), atol=1e-4)
+    loaded = ModelMeta.from_session(session)
+    assert loaded.trained and loaded.encoding == "jet-fixed"
+    assert json.loads(session.get_modelmeta().custom_metadata_map["robotapp.training"]) == {
+        "iterations": 0
+    }
+    Detector(DetectorConfig(model_path=path))  # the inference side accepts it
+
+
+def test_box_targets_invert_the_detectors_decoding() -> None:
+    rng = np.random.default_rng(2)
+    rois = _random_rois(rng, 50, 480, 270)[4:] + np.array([0, 0, 5, 5], np.float32)
+    gt = rois + rng.normal(0, 4, rois.shape).astype(np.float32)
+    gt[:, 2:] = np.maximum(gt[:, 2:], gt[:, :2] + 1)
+    t = box_targets(rois, gt, np.asarray(BBOX_MEANS), np.asarray(BBOX_STDS))
+    decoded = decode_deltas(rois, t, BBOX_MEANS, BBOX_STDS)[:, 0]
+    np.testing.assert_allclose(decoded, gt, atol=1e-3)
+
+
+def test_sampling_labels_by_iou_and_keeps_the_foreground_fraction() -> None:
+    rng = np.random.default_rng(4)
+    gt = np.array([[100, 50, 140, 200], [300, 80, 360, 230]], np.float32)
+    labels = np.array([2, 5])
+    grid = np.stack(np.meshgrid(np.arange(0, 440, 6.0), np.arange(0, 120, 6.0)), -1).reshape(-1, 2)
+    cands = np.concatenate([grid, grid + np.array([40.0, 150.0])], 1)
+    cfg = SamplingConfig()
+    batch = sample_rois(cands, gt, labels, 64, rng, np.zeros(4), np.ones(4), cfg, (270, 480))
+    assert len(batch.boxes) == 64
+    iou = box_iou(batch.boxes, gt)
+    fg = batch.labels > 0
+    assert 0 < fg.sum() <= round(cfg.fg_fraction * 64)
+    assert (iou[fg].max(1) > cfg.fg_iou).all()
+    np.testing.assert_array_equal(batch.labels[fg], labels[iou[fg].argmax(1)])
+    assert (iou[~fg].max(1) < cfg.bg_iou).all()
+    assert (np.abs(batch.targets[~fg]) == 0).all() and np.abs(batch.targets[fg]).sum() > 0
+    # near misses make up half of the background where there are enough
+    hard = iou[~fg].max(1) >= cfg.hard_bg_iou
+    assert hard.sum() >= (~fg).sum() // 2
+    # no people: all background
+    empty = sample_rois(cands, np.zeros((0, 4)), np.zeros(0), 32, rng, np.zeros(4), np.ones(4))
+    assert len(empty.boxes) == 32 and (empty.labels == 0).all()
+
+
+def test_loss_is_cross_entropy_plus_smooth_l1_of_the_true_class_only() -> None:
+    logits = torch.zeros(4, 6)
+    deltas = torch.zeros(4, 24)
+    deltas[1, 8:12] = 2.0  # class 2 of ROI 1 (its true class): |d - t| = 2 -> 1.5 each
+    deltas[1, 0:4] = 9.0  # other classes' deltas do not count
+    deltas[0, 8:12] = 9.0  # nor do background ROIs'
+    labels = torch.tensor([0, 2, 0, 0])
+    total, cls, loc = fast_rcnn_loss(logits, deltas, labels, torch.zeros(4, 4))
+    assert cls.item() == pytest.approx(np.log(6))
+    assert loc.item() == pytest.approx(4 * 1.5 / 4)
+    assert total.item() == pytest.approx(cls.item() + loc.item())
+
+
+def test_train_config_rejects_bad_values() -> None:
+    with pytest.raises(ValueError, match="iterations"):
+        TrainConfig(iterations=0)
+    with pytest.raises(ValueError, match="lr"):
+        TrainConfig(lr=0.0)
+    assert TrainConfig(iterations=100, lr_step=0.5).learning_rate(49) == 0.001
+    assert TrainConfig(iterations=100, lr_step=0.5).learning_rate(50) == pytest.approx(1e-4)
+
+
+# -- a few real iterations --------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("tiny") / "rec"
+    synth_dataset(out, frames=6, seed=5, workers=1, frames_per_scene=3, fmt="recording")
+    return out
+
+
+def _train_args(data: Path, out: Path, *extra: str) -> list[str]:
+    return [
+        "train", "--data", str(data), "--val", str(data), "--out", str(out),
+        "--iterations", "4", "--val-every", "2", "--val-frames", "3",
+        "--checkpoint-every", "2", "--rois-per-batch", "32", *extra,
+    ]  # fmt: skip
+
+
+def test_train_writes_a_model_the_pipeline_loads_and_a_checkpoint(
+    tiny: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "m.onnx"
+    done = run_robotapp(*_train_args(tiny, out))
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "trained 4 iterations" in done.stdout
+    assert "loss" in done.stderr  # the progress bar
+    assert "validation MAP" in done.stdout  # the log
+    summary = json.loads((tmp_path / "m.onnx.json").read_text())
+    assert summary["iterations"] == 4 and len(summary["history"]) == 2
+    assert summary["train_frames"] == 6
+    assert (tmp_path / "m.onnx.ckpt" / "checkpoint.pt").exists()
+    detector = Detector(DetectorConfig(model_path=out))
+    assert detector.meta.trained
+
+
+def test_resume_continues_exactly_where_the_run_stopped(tiny: Path, tmp_path: Path) -> None:
+    from robotapp.train.trainer import train
+
+    cfg = TrainConfig(iterations=4, rois_per_batch=32, val_every=100, checkpoint_every=2)
+    train([str(tiny)], tmp_path / "a.onnx", cfg)
+    half = dataclasses.replace(cfg, iterations=2)
+    train([str(tiny)], tmp_path / "b.onnx", half, checkpoint_dir=tmp_path / "ck")
+    train([str(tiny)], tmp_path / "b.onnx", cfg, checkpoint_dir=tmp_path / "ck", resume=True)
+    a = torch.load(tmp_path / "a.onnx.ckpt" / "checkpoint.pt", weights_only=False)
+    b = torch.load(tmp_path / "ck" / "checkpoint.pt", weights_only=False)
+    assert a["iteration"] == b["iteration"] == 4
+    for key, value in a["model"].items():
+        torch.testing.assert_close(b["model"][key], value, rtol=0, atol=1e-6, msg=key)
+
+
+def test_two_gloo_processes_under_torchrun(tiny: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ddp.onnx"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [
+        sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2",
+        "--master-port", "29533", "-m", "robotapp", *_train_args(tiny, out), "--threads", "1",
+    ]  # fmt: skip
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads((tmp_path / "ddp.onnx.json").read_text())
+    assert summary["processes"] == 2 and summary["iterations"] == 4
+    assert done.stdout.count("trained 4 iterations") == 1  # rank 0 reports, rank 1 does not
+    Detector(DetectorConfig(model_path=out))
+
+
+def test_train_reads_the_mobilityaids_layout(tmp_path: Path) -> None:
+    data = tmp_path / "ma"
+    synth_dataset(data, frames=4, seed=6, workers=1, frames_per_scene=2, fmt="mobilityaids")
+    sources = find_sources(data, "train")
+    assert len(sources) == 1 and "MobilityAids" in sources[0].description
+    done = run_robotapp(
+        "train", "--data", str(data), "--image-set", "nonexistent", "--out",
+        str(tmp_path / "m.onnx"), "--iterations", "2", "--rois-per-batch", "16",
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "no validation data" in done.stdout
+
+
+def test_bad_data_paths_are_named(tmp_path: Path) -> None:
+    with pytest.raises(TrainDataError, match="nothing to train on"):
+        find_sources(tmp_path)
+    done = run_robotapp("train", "--data", str(tmp_path / "missing"), "--out", "x.onnx")
+    assert done.returncode == 2 and "missing" in done.stderr and "not a folder" in done.stderr
