@@ -5,13 +5,16 @@ person of each class, 2-6 m away), rendered before timing starts. Every frame
 runs the proposal pipeline (back-projection, ground, clustering, templates,
 encoding, detector); the first ``warmup`` frames are not counted. The DSW
 baseline runs the same detector on the ~29,000 dense ROIs of the same frames
-(``dsw_frames`` of them: it is slow). Without ``--model`` the untrained reference
-model (``robotapp.perception.untrained_model``) is built in the cache: the
-timing of a Fast R-CNN of that shape, not of the trained network.
+(``dsw_frames`` of them: it is slow). Without ``--model`` the shipped model
+``models/detector.onnx`` is timed; where it is missing, the untrained reference
+model (``robotapp.perception.untrained_model``) is built in the cache (the timing of
+a Fast R-CNN of that shape, not of the trained network). ``onnx_ms.rois_450`` is the
+network alone (one ONNX Runtime run, image + exactly 450 ROIs taken from the
+frames' proposals, repeated where a frame has fewer), median over the timed frames.
 
 JSON keys (docs/bench.md): ``proposals_ms.median``, ``proposals_ms.p95``,
 ``rois_per_frame.proposals``, ``rois_per_frame.dsw``, ``detector_ms.proposals.median``,
-``detector_ms.dsw.median``, ``dsw_speedup`` (DSW detector time / proposal detector
+``detector_ms.dsw.median``, ``onnx_ms.rois_450``, ``dsw_speedup`` (DSW detector time / proposal detector
 time, same model, same run), ``perception_ms.median`` (the whole per-frame
 pipeline), ``stages_ms`` (median of each stage), ``clustering_ms.grid`` and
 ``clustering_ms.dbscan`` (median ms and segments per frame of both clustering methods
@@ -31,6 +34,8 @@ import numpy as np
 
 PROPOSAL_STAGES = ("backproject", "ground", "clustering", "templates")
 SCENARIO = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "five_people.toml"
+#: The model the project ships (models/README.md).
+SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "detector.onnx"
 
 
 def machine() -> str:
@@ -89,6 +94,8 @@ def run_bench(
     from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
     from robotapp.perception.untrained_model import build_untrained_model
 
+    if model is None and SHIPPED_MODEL.is_file():
+        model = SHIPPED_MODEL
     if model is None:
         model = default_cache_dir() / "untrained-fast-rcnn-v1.onnx"
         if not model.exists():
@@ -98,7 +105,7 @@ def run_bench(
     config = ProposalPipelineConfig(model=str(model), threads=threads)
     pipeline = ProposalPipeline(config)
     dsw = ProposalPipeline(dataclasses.replace(config, rois="dsw"), detector=pipeline.detector)
-    total, proposals, detector, rois = [], [], [], []
+    total, proposals, detector, rois, onnx_450 = [], [], [], [], []
     stages: dict[str, list[float]] = {}
     for k, frame in enumerate(rendered):
         started = time.perf_counter()
@@ -112,6 +119,7 @@ def run_bench(
         rois.append(len(result.rois))
         for name, ms in result.times.ms.items():
             stages.setdefault(name, []).append(ms)
+        onnx_450.append(_network_ms(pipeline, frame, result.rois.boxes, 450))
     dsw_detector, dsw_rois = [], 0
     for frame in rendered[warmup : warmup + dsw_frames]:
         result = dsw.run(frame)
@@ -124,6 +132,7 @@ def run_bench(
         "proposals_ms": _stats(proposals),
         "rois_per_frame": {"proposals": round(float(np.mean(rois)), 1), "dsw": dsw_rois},
         "detector_ms": {"proposals": _stats(detector), "dsw": _stats(dsw_detector)},
+        "onnx_ms": {"rois_450": _stats(onnx_450)},
         "dsw_speedup": round(dsw_median / det_median, 1) if det_median > 0 else None,
         "perception_ms": _stats(total),
         "stages_ms": {name: round(float(np.median(v)), 2) for name, v in stages.items()},
@@ -134,6 +143,26 @@ def run_bench(
         "model_trained": pipeline.detector.meta.trained,
         "machine": machine(),
     }
+
+
+def _network_ms(pipeline: Any, frame: Any, boxes: np.ndarray, count: int) -> float:
+    """ms of one ONNX Runtime run on ``frame``'s image with ``count`` ROIs (module
+    docstring)."""
+    from robotapp.perception.encoding import jet_encode
+
+    detector = pipeline.detector
+    meta = detector.meta
+    image = detector.preprocess(jet_encode(frame.depth))
+    boxes = np.asarray(boxes, np.float32).reshape(-1, 4)
+    if len(boxes) == 0:
+        boxes = np.array([[0.0, 0.0, 40.0, 120.0]], np.float32)
+    boxes = np.resize(boxes, (count, 4))
+    h, w = frame.depth.shape
+    rois = np.zeros((count, 5), np.float32)
+    rois[:, 1:] = boxes * np.array([meta.input_width / w, meta.input_height / h] * 2, np.float32)
+    started = time.perf_counter()
+    detector.session.run(["scores", "deltas"], {"image": image, "rois": rois})
+    return (time.perf_counter() - started) * 1e3
 
 
 def _clustering_methods(frames: list[Any], pipeline: Any, count: int = 10) -> dict[str, Any]:
@@ -179,6 +208,7 @@ def format_table(result: dict[str, Any]) -> str:
             "",
         ),
         ("detector on DSW (ms, median)", str(result["detector_ms"]["dsw"]["median"]), ""),
+        ("network alone, 450 ROIs (ms, median)", str(result["onnx_ms"]["rois_450"]["median"]), ""),
         ("DSW speedup", str(result["dsw_speedup"]), ">= 10"),
         (
             "whole perception (ms, median / p95)",

@@ -107,7 +107,9 @@ def test_bench_report(tmp_path: Path) -> None:
     )
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "b" / "bench.md").exists() and (tmp_path / "b" / "runtime.png").exists()
-    assert json.loads((tmp_path / "b.json").read_text())["rois_per_frame"]["dsw"] > 25000
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert data["rois_per_frame"]["dsw"] > 25000
+    assert data["onnx_ms"]["rois_450"]["median"] > 0
 
 
 def test_an_unreadable_frame_is_skipped_and_named(tmp_path: Path, model: Path) -> None:

@@ -73,3 +73,18 @@ def test_behaviours_do_not_touch_drivers_internals_or_the_composition() -> None:
 
 def test_tools_do_not_import_the_live_loop() -> None:
     assert offenders("robotapp/datasets", ("robotapp.app", "robotapp.cli", "behaviors")) == []
+
+
+def test_training_is_a_tool_outside_the_live_loop() -> None:
+    forbidden = ("robotapp.app", "robotapp.cli", "behaviors", "drivers.factory", "asyncio")
+    assert offenders("robotapp/train", forbidden) == []
+    # torch is optional (extra 'train'): only the training package and the CLI's lazy
+    # import of it may need it
+    for folder in (
+        "drivers",
+        "behaviors",
+        "robotapp/perception",
+        "robotapp/datasets",
+        "robotapp/evaluation",
+    ):
+        assert offenders(folder, ("torch", "robotapp.train")) == [], folder
