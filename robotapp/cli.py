@@ -105,7 +105,8 @@ def _parser() -> argparse.ArgumentParser:
         "inputs",
         nargs="+",
         metavar="RECORDING_OR_DATASET",
-        help="recordings with ground truth, MobilityAids folders or scenarios",
+        help="recordings with ground truth (or folders above them), MobilityAids folders "
+        "or scenarios",
     )
     evaluate.add_argument("--model", default=None, metavar="FILE", help="ONNX detector")
     evaluate.add_argument(
@@ -343,7 +344,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     import json
 
     from robotapp.datasets.sample import default_cache_dir
-    from robotapp.evaluation.run import collect, open_source, score
+    from robotapp.evaluation.run import collect, expand_input, open_source, score
     from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
     from robotapp.progress import Progress
 
@@ -385,7 +386,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             )
             return EXIT_USAGE
         try:
-            sources.append(open_source(path, args.image_set, cache))
+            sources.extend(open_source(p, args.image_set, cache) for p in expand_input(path))
         except ValueError as exc:  # RecordingError, DatasetError, ScenarioError
             print(f"robotapp: error: {exc}", file=sys.stderr)
             return EXIT_USAGE
@@ -442,7 +443,14 @@ def _train(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"robotapp: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    bar = Progress("train", unit="iterations")
+    bar: Progress | None = None
+
+    def progress(done: int, total: int, extra: str) -> None:
+        nonlocal bar
+        if bar is None:  # timing starts at the first iteration, after the data is loaded
+            bar = Progress("train", unit="iterations", base=done - 1)
+        bar.update(done, total, extra)
+
     try:
         summary = train(
             args.data,
@@ -453,7 +461,7 @@ def _train(args: argparse.Namespace) -> int:
             val_image_set=args.val_image_set,
             checkpoint_dir=args.checkpoint_dir,
             resume=args.resume,
-            progress=bar.update,
+            progress=progress,
         )
     except (TrainDataError, ValueError) as exc:
         print(f"robotapp: error: {exc}", file=sys.stderr)

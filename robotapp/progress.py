@@ -11,8 +11,13 @@ from typing import TextIO
 class Progress:
     """``update(done, total)`` redraws ``label [#####.....] done/total unit rate ETA``."""
 
-    def __init__(self, label: str, unit: str = "frames", stream: TextIO | None = None) -> None:
+    def __init__(
+        self, label: str, unit: str = "frames", stream: TextIO | None = None, base: int = 0
+    ) -> None:
+        """``base``: units already done when timing starts (a resumed run), left out of
+        the rate."""
         self.label = label
+        self.base = base
         self.unit = unit
         self.stream = stream or sys.stderr
         self.started = time.perf_counter()
@@ -24,7 +29,7 @@ class Progress:
         """Redraw with ``done`` of ``total``; ``extra`` (e.g. "loss 0.41") follows the ETA."""
         now = time.perf_counter()
         elapsed = now - self.started
-        rate = done / elapsed if elapsed > 0 else 0.0
+        rate = (done - self.base) / elapsed if elapsed > 0 else 0.0
         eta = (total - done) / rate if rate > 0 else 0.0
         fraction = done / total if total else 1.0
         filled = int(30 * fraction)

@@ -124,3 +124,18 @@ def test_an_unreadable_frame_is_skipped_and_named(tmp_path: Path, model: Path) -
     data = json.loads(out.read_text())
     assert data["frames"] == 2
     assert len(data["skipped_frames"]) == 1 and "000001" in data["skipped_frames"][0]
+
+
+def test_evaluate_takes_a_folder_above_recordings(tmp_path: Path, model: Path) -> None:
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    for name in ("a", "b"):
+        done = run_robotapp("synth", str(scene), "-o", str(tmp_path / "split" / name))
+        assert done.returncode == 0, done.stderr
+    out = tmp_path / "eval.json"
+    result = run_robotapp(
+        "evaluate", str(tmp_path / "split"), "--model", str(model), "--json", str(out)
+    )
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert data["frames"] == 6 and data["data"].count("synthetic recording") == 2

@@ -280,3 +280,26 @@ def test_real_five_people_floor() -> None:
     truth_d = 1.26614
     assert plane_angle_deg(g.plane[0], truth_n) < 2.0
     assert abs(g.plane[1] - truth_d) < 0.05
+
+
+@pytest.mark.parametrize("gap", [0.2, 0.3])
+def test_a_person_by_a_wall_is_a_segment_of_their_own(gap: float) -> None:
+    people = [PersonState(1, "pedestrian", 5.0, 2.6 - gap, math.pi, 0.0, 0.0, 1.75, 1)]
+    result, spec = render(people, CORRIDOR)
+    pts, pix = backproject(result.depth_m, spec.intrinsics(), 2)
+    keep = remove_ground(pts, spec.mount()).keep_mask
+    found = cluster(pts[keep], pix[keep], spec.mount(), ClusterConfig())
+    near = [s for s in found if math.dist(s.footprint_base, (people[0].x, people[0].y)) < 0.3]
+    assert len(near) == 1, [s.footprint_base for s in found]
+    assert 1.5 < near[0].height_m < 1.9
+    # without the wall removal the person is part of the over-long wall segment (dropped)
+    merged = cluster(pts[keep], pix[keep], spec.mount(), ClusterConfig(wall_min_length_m=0))
+    assert not [s for s in merged if math.dist(s.footprint_base, (people[0].x, people[0].y)) < 0.3]
+
+
+def test_far_people_need_fewer_points() -> None:
+    from robotapp.perception.clustering import min_points
+
+    cfg = ClusterConfig()
+    assert min_points(cfg, np.array([2.0, 6.0]))[0] == cfg.min_points
+    assert min_points(cfg, np.array([8.0]))[0] == pytest.approx(cfg.min_points * (6 / 8) ** 2)

@@ -346,3 +346,15 @@ def test_mesh_sits_on_the_floor_centred_on_its_footprint(cls: str) -> None:
 def test_bench_render_runs() -> None:
     result = bench_render(n_frames=2)
     assert result["frames"] == 2 and result["mean_ms"] > 0 and result["rays"] == 480 * 270
+
+
+def test_a_person_in_the_edge_band_is_not_visible_to_the_depth_camera() -> None:
+    band = edge_band_px(960)
+    hidden = render([person("pedestrian", 2.0, 1.7)], noise="kinect2").truth[0]
+    assert hidden.visible_box is None and not hidden.in_fov
+    ideal = render([person("pedestrian", 2.0, 1.7)], noise="none").truth[0]
+    assert ideal.visible_box is not None and ideal.in_fov  # no bands without noise
+    cut = render([person("pedestrian", 2.0, 1.45)], noise="kinect2").truth[0]
+    assert cut.visible_box is not None and cut.visible_box[0] >= band
+    # truncated by the band like by the image's edge, not occluded
+    assert cut.visible_fraction > 0.95

@@ -24,9 +24,13 @@ Per frame (:meth:`DepthRenderer.render`):
    "none" has no bands.
 
 Ground truth (:class:`~drivers.sim.spec.PersonTruth`), from the geometry, before
-any noise, dropout or edge band (so it is the same for both noise models): a pixel
-is *visible* for a person if its ray's first hit is one of that person's triangles
-at an optical z within [min_range_m, max_range_m]. ``visible_box`` bounds those
+any noise or dropout (so it is the same for both noise models away from the edge
+bands): a pixel is *visible* for a person if its ray's first hit is one of that
+person's triangles at an optical z within [min_range_m, max_range_m] and, for
+"kinect2", it is outside the edge bands (the depth camera's narrower field of view:
+a person there is not seen, and the bands count as the image's edges do: not
+covered, so a person cut by a band is truncated, not occluded; ``in_fov`` too
+only counts vertices between the bands). ``visible_box`` bounds those
 output pixels (= ``label_image == id``); ``amodal_box`` bounds the projections of
 the person's mesh vertices in front of the camera (z > 1 cm), clipped to the image;
 ``visible_fraction`` = visible pixels / pixels the person covers within range with
@@ -208,6 +212,9 @@ class DepthRenderer:
         z = np.where(hit, z, np.float32(0.0))
         in_range = (z >= s.min_range_m) & (z <= s.max_range_m)
         labels[~in_range] = 0
+        blind = self._blind_columns() if noisy else None
+        if blind is not None:
+            labels[:, blind] = 0  # the depth camera does not see the bands
         t2 = time.perf_counter()
 
         if normal is not None:
@@ -224,11 +231,17 @@ class DepthRenderer:
             depth[:, intr.width - band :] = 0.0
         t3 = time.perf_counter()
 
-        truth = self._truth(people, opt, amodal, labels, alone, rot, centre)
+        truth = self._truth(people, opt, amodal, labels, alone, rot, centre, blind)
         ids = np.array([0] + [p.id for p in people], dtype=np.int32)
         t4 = time.perf_counter()
         self.timings = {"static": t1 - t0, "people": t2 - t1, "depth": t3 - t2, "truth": t4 - t3}
         return RenderResult(depth, truth, rot, centre, g, labels, ids)
+
+    def _blind_columns(self) -> np.ndarray:
+        """(cols,) bool: sample columns all of whose output pixels lie in the edge bands."""
+        g = self.grid
+        band = edge_band_px(self.intrinsics.width, self.noise.band_fraction)
+        return (g.col_last < band) | (g.col_first >= self.intrinsics.width - band)
 
     def _cast_static(
         self, centre: np.ndarray, *, normals: bool
@@ -307,8 +320,10 @@ class DepthRenderer:
         alone: dict[int, tuple[tuple[slice, slice], np.ndarray, np.ndarray]],
         rot: np.ndarray,
         centre: np.ndarray,
+        blind: np.ndarray | None = None,
     ) -> list[PersonTruth]:
         s, g, intr = self.sensor, self.grid, self.intrinsics
+        band = edge_band_px(intr.width, self.noise.band_fraction) if blind is not None else 0
         out = []
         for k, (person, p_opt) in enumerate(zip(people, opt, strict=True)):
             visible_box = None
@@ -317,6 +332,8 @@ class DepthRenderer:
                 region, t_k, _ = alone[k]
                 own = labels[region] == k + 1
                 covered = (t_k >= s.min_range_m) & (t_k <= s.max_range_m)
+                if blind is not None:  # like the image's own edges: not covered
+                    covered &= ~blind[region[1]][None, :]
                 weights = g.weights[region]
                 if own.any():
                     rows, cols = np.flatnonzero(own.any(axis=1)), np.flatnonzero(own.any(axis=0))
@@ -330,7 +347,7 @@ class DepthRenderer:
                 q = p_opt[(p_opt[:, 2] >= s.min_range_m) & (p_opt[:, 2] <= s.max_range_m)]
                 u = intr.fx * q[:, 0] / q[:, 2] + intr.cx
                 v = intr.fy * q[:, 1] / q[:, 2] + intr.cy
-                inside = (u >= -0.5) & (u < intr.width - 0.5) & (v >= -0.5)
+                inside = (u >= band - 0.5) & (u < intr.width - band - 0.5) & (v >= -0.5)
                 in_fov = bool((inside & (v < intr.height - 0.5)).any())
             cam = world_to_optical(np.array([[person.x, person.y, 0.0]]), rot, centre)[0]
             out.append(

@@ -66,6 +66,18 @@ def _difficult(box: tuple[float, float, float, float], fraction: float | None) -
     return too_small or hidden
 
 
+def expand_input(path: Path) -> list[Path]:
+    """A folder that is neither a recording nor a MobilityAids layout but holds
+    recordings below it (a split of ``robotapp dataset synth --format recording``)
+    stands for those recordings, in name order; any other path for itself."""
+    layout = (path / "recording.json").exists() or (path / "Images_Depth").is_dir()
+    if path.is_dir() and not layout:
+        found = sorted(p.parent for p in path.rglob("recording.json"))
+        if found:
+            return found
+    return [path]
+
+
 def open_source(path: Path, image_set: str | None, cache: Path) -> tuple[Any, CameraMount, str]:
     """(dataset reader, camera mount, description) for one input path."""
     from robotapp.datasets.mobilityaids import MobilityAidsReader

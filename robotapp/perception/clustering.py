@@ -13,6 +13,11 @@ geometry`), and labelled by one of two methods:
   ``cluster_dbscan(eps, min_points)`` on the voxel centres, each point takes its
   voxel's label (DBSCAN noise = no segment).
 
+Walls ("grid" only): a component too long to be a person has the cells of up to three
+straight lines (2-D RANSAC on its cell centres, :func:`_wall_cells`) removed and is
+labelled again, so a person by a wall becomes a segment of their own
+(``wall_min_length_m`` = 0 disables).
+
 Then a low cluster (top < ``attach_below_m``) whose footprint mean (x, y) is within
 ``attach_m`` of a taller cluster's is merged into the nearest one (both methods): a
 walker frame or a pushed wheelchair belongs to its person (``attach_m`` = 0 disables).
@@ -21,11 +26,12 @@ Per label L with point set P_L (n = |P_L|, base-frame points q, pixels (u, v)):
 centroid_optical = mean p, centroid_base = mean q, footprint_base = mean (q_x, q_y),
 height_m = max q_z (the floor being z_base = 0), pixel_box = (min u - 0.5,
 min v - 0.5, max u + 0.5, max v + 0.5) (pixel u covers [u - 0.5, u + 0.5)),
-n_points = n. Kept if n >= ``min_points``, ``min_height_m`` <= height_m <=
-``max_height_m`` and the footprint extent (the longest side of the footprint's
-bounding rectangle along its principal axes: for "dbscan" over the points from the
-2nd to the 98th percentile, for "grid" over the label's cell centres, full range plus
-one cell) is between ``min_extent_m`` and ``max_extent_m`` (a much longer segment is
+n_points = n. Kept if n >= :func:`min_points` at the centroid's depth,
+``min_height_m`` <= height_m <= ``max_height_m`` and the footprint extent (the
+longest side of the footprint's bounding rectangle along its principal axes: for
+"dbscan" over the points from the 2nd to the 98th percentile, for "grid" over the
+label's cell centres, full range plus one cell) is between ``min_extent_m`` and
+``max_extent_m`` (a much longer segment is
 a wall or a furniture row). The "grid" method computes every statistic per cell
 first and then per label over its cells (no per-point sort: about 4 ms for 28,000
 points of a qHD frame on the 2-core machine, against about 11 ms per point).
@@ -59,12 +65,15 @@ class ClusterConfig:
     eps_m: float = 0.15
     dbscan_min_points: int = 4
     min_points: int = 100
+    min_points_range_m: float = 6.0  # beyond it the minimum falls as 1/z^2 (module docstring)
     min_height_m: float = 0.5
     max_height_m: float = 2.3
     min_extent_m: float = 0.1
     max_extent_m: float = 2.0
     attach_m: float = 0.5
     attach_below_m: float = 1.1
+    wall_min_length_m: float = 1.5
+    wall_band_m: float = 0.15
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -134,6 +143,57 @@ def _extent(xy: np.ndarray) -> float:
     return float((part[hi] - part[lo]).max())
 
 
+def min_points(config: ClusterConfig, z: np.ndarray) -> np.ndarray:
+    """Fewest points a segment at optical depth z needs:
+    n_min(z) = min_points min(1, (min_points_range_m / z)^2), since a body's points
+    fall as 1/z^2 (a person at 8 m keeps 60-80 points at step 2)."""
+    z = np.maximum(np.asarray(z, np.float64), 1e-3)
+    return config.min_points * np.minimum(1.0, (config.min_points_range_m / z) ** 2)
+
+
+def _wall_cells(lab_img: np.ndarray, cell: float, config: ClusterConfig) -> np.ndarray:
+    """Cells of straight walls inside components too long to be a person.
+
+    For each component whose bounding diagonal exceeds ``max_extent_m``: a 2-D line
+    RANSAC on its cell centres (64 deterministic trials, inliers within
+    ``wall_band_m``); the line's inliers are wall cells if they span at least
+    ``wall_min_length_m``; repeated up to three times on the remaining cells (a corner).
+    Removing them splits a person standing by a wall from it (the two would otherwise
+    be one over-long segment, which is dropped)."""
+    walls = np.zeros(lab_img.shape, bool)
+    for k, box in enumerate(ndimage.find_objects(lab_img), start=1):
+        if box is None:
+            continue
+        dims = [sl.stop - sl.start for sl in box]
+        if np.hypot(*dims) * cell <= config.max_extent_m:
+            continue
+        ii, jj = np.nonzero(lab_img[box] == k)
+        xy = np.stack([ii, jj], 1).astype(np.float64) * cell
+        cells = np.stack([ii + box[0].start, jj + box[1].start], 1)
+        rng = np.random.default_rng(len(xy))
+        for _ in range(3):
+            if len(xy) * cell < config.wall_min_length_m:
+                break
+            pairs = rng.integers(0, len(xy), (64, 2))
+            d = xy[pairs[:, 1]] - xy[pairs[:, 0]]
+            norm = np.hypot(d[:, 0], d[:, 1])
+            ok = norm > 0
+            if not ok.any():
+                break
+            d, origin = d[ok] / norm[ok, None], xy[pairs[ok, 0]]
+            normal = np.stack([-d[:, 1], d[:, 0]], 1)
+            rel = xy[None, :, :] - origin[:, None, :]
+            inl = np.abs((rel * normal[:, None, :]).sum(-1)) <= config.wall_band_m
+            best = int(inl.sum(1).argmax())
+            mask = inl[best]
+            along = (rel[best] * d[best]).sum(-1)[mask]
+            if along.max() - along.min() + cell < config.wall_min_length_m:
+                break
+            walls[cells[mask, 0], cells[mask, 1]] = True
+            xy, cells = xy[~mask], cells[~mask]
+    return walls
+
+
 @dataclass
 class _Stats:
     """Per-label statistics: label ids, point counts, means, top, pixel bounds, extent."""
@@ -163,7 +223,13 @@ def _grid_stats(
     ncell = int(shape[0] * shape[1])
     cnt = np.bincount(flat, minlength=ncell)
     occupied = cnt >= config.min_cell_points
-    lab_img, nlab = ndimage.label(occupied.reshape(shape), structure=np.ones((3, 3), bool))
+    eight = np.ones((3, 3), bool)
+    lab_img, nlab = ndimage.label(occupied.reshape(shape), structure=eight)
+    if config.wall_min_length_m > 0 and nlab:
+        walls = _wall_cells(lab_img, cell, config)
+        if walls.any():
+            occupied &= ~walls.ravel()
+            lab_img, nlab = ndimage.label(occupied.reshape(shape), structure=eight)
     if nlab == 0:
         return None
     occ = np.flatnonzero(occupied)
@@ -202,7 +268,7 @@ def _grid_stats(
     pmin = np.stack([_group_min(pmin_c[:, c], lab, nlab) for c in range(2)], 1)
     pmax = np.stack([_group_max(pmax_c[:, c], lab, nlab) for c in range(2)], 1)
     extent = np.zeros(nlab)
-    worth = (counts >= config.min_points) & (top >= config.min_height_m)
+    worth = (counts >= min_points(config, mean_opt[:, 2])) & (top >= config.min_height_m)
     for k in np.flatnonzero(worth & (top <= config.max_height_m)):
         xy = centre[lab == k]
         if len(xy) >= 2:
@@ -235,7 +301,8 @@ def _point_stats(
     pmin = np.stack([_group_min(pix[:, c], labels, size) for c in range(2)], 1)
     pmax = np.stack([_group_max(pix[:, c], labels, size) for c in range(2)], 1)
     extent = np.zeros(size)
-    for k in np.flatnonzero((counts >= config.min_points) & (top >= config.min_height_m)):
+    worth = (counts >= min_points(config, mean_opt[:, 2])) & (top >= config.min_height_m)
+    for k in np.flatnonzero(worth):
         extent[k] = _extent(b64[labels == k, :2])
     return _Stats(counts, mean_opt, mean_base, top, pmin, pmax, extent)
 
@@ -255,7 +322,7 @@ def cluster(
     ok = finite_rows(pts)
     if not ok.all():
         pts, pix = pts[ok], pix[ok]
-    if len(pts) < max(1, config.min_points):
+    if len(pts) < max(1.0, float(min_points(config, np.array([np.inf]))[0])):
         return []
     rot, t = optical_to_base_matrix(mount)
     base = transform(pts, rot, t)
@@ -268,7 +335,7 @@ def cluster(
     counts, mean_opt, mean_base, top = stats.counts, stats.mean_opt, stats.mean_base, stats.top
     pmin, pmax = stats.pmin, stats.pmax
     keep = (
-        (counts >= config.min_points)
+        (counts >= min_points(config, mean_opt[:, 2]))
         & (top >= config.min_height_m)
         & (top <= config.max_height_m)
         & (stats.extent >= config.min_extent_m)

@@ -93,6 +93,7 @@ def find_sources(path: str | Path, image_set: str | None = None) -> list[Source]
     """The sources of one data path (module docstring); raises :class:`TrainDataError`."""
     from robotapp.datasets.mobilityaids import MobilityAidsReader
     from robotapp.datasets.recording_dataset import RecordingDataset
+    from robotapp.evaluation.run import expand_input
 
     root = Path(path)
     if not root.is_dir():
@@ -106,7 +107,7 @@ def find_sources(path: str | Path, image_set: str | None = None) -> list[Source]
         )
         reader = MobilityAidsReader(root, image_set=use)
         return [Source(reader, CameraMount(z=1.0), f"MobilityAids {use or 'all'} {root}")]
-    found = sorted(p.parent for p in root.rglob("recording.json"))
+    found = [p for p in expand_input(root) if p != root]
     if not found:
         raise TrainDataError(
             f"{root}: no recording.json below it and no Images_Depth/ in it: nothing to train on"
