@@ -327,16 +327,17 @@ def test_voting_picks_majority_class_and_best_proposal() -> None:
     assert (out[0].roi, out[0].label, out[0].votes) == (4, 2, 3)
 
 
-def test_background_majority_is_no_person() -> None:
+def test_background_majority_is_no_person_only_when_background_votes() -> None:
     scores = _onehot([0, 0, 0, 1, 1], 0.95)
     rois = RoiSet(
         np.tile([10.0, 10.0, 50.0, 100.0], (5, 1)).astype(np.float32),
         np.zeros(5, np.int32),
         np.ones(5, np.int8),
     )
-    assert decide(scores, _boxes_for(rois), rois, 0.9, 0.3) == []
-    out = decide(scores, _boxes_for(rois), rois, 0.9, 0.3, background_votes=False)
-    assert [(d.label, d.votes) for d in out] == [(1, 2)]
+    assert decide(scores, _boxes_for(rois), rois, 0.9, 0.3, background_votes=True) == []
+    # the paper's eq. 3: every proposal votes its best person class (here all class 1)
+    out = decide(scores, _boxes_for(rois), rois, 0.9, 0.3)
+    assert [(d.label, d.votes) for d in out] == [(1, 5)]
 
 
 def test_threshold_is_respected() -> None:

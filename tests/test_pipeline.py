@@ -102,7 +102,9 @@ def test_proposals_config_needs_a_model(tmp_path: Path) -> None:
 
     root = Path(__file__).resolve().parents[1]
     with pytest.raises(ConfigError, match="model is required"):
-        load_config(root / "config/dry-run.toml", ["perception.kind=proposals"])
+        load_config(
+            root / "config/dry-run.toml", ["perception.kind=proposals", 'perception.model=""']
+        )
 
 
 def test_encoding_the_resized_depth_gives_the_same_scores(

@@ -57,8 +57,10 @@ class DetectorConfig:
     DSW are chunked to bound memory; each chunk recomputes the backbone);
     ``expected_encoding`` / ``expected_encoding_range_m`` the depth encoding the
     rest of the pipeline produces (None = accept the model's); ``expected_classes``
-    the class order; ``background_votes`` whether background votes take part in a
-    segment's majority (True = the paper: if background wins, no detection).
+    the class order; ``background_votes`` whether background is a class a proposal
+    can vote for (False = the paper's eq. 3, the argmax over the person classes
+    m = 1..M only; True = argmax over all six, so a segment whose proposals mostly
+    look like background is no person). See :func:`decide`.
     """
 
     model_path: str | Path
@@ -69,7 +71,7 @@ class DetectorConfig:
     expected_encoding: str | None = None
     expected_encoding_range_m: tuple[float, float] | None = None
     expected_classes: tuple[str, ...] = CLASSES
-    background_votes: bool = True
+    background_votes: bool = False
 
     def __post_init__(self) -> None:
         # Checked types: a trailing comma (0.9,) must not silently disable a threshold.
@@ -179,22 +181,32 @@ def decide(
     rois: RoiSet,
     threshold: float,
     nms_iou: float,
-    background_votes: bool = True,
+    background_votes: bool = False,
 ) -> list[Decision]:
     """The paper's test-time decision, on already computed network outputs.
 
     ``scores`` (R, 6) softmax, ``boxes`` (R, 6, 4) regressed per class, ``rois`` for
     the segment index of each row. For each segment s >= 0 with proposals P_s:
 
-    - vote of proposal p = argmax_c scores[p, c];
-    - winner c* = the class with most votes (ties: lower class index; with
-      ``background_votes`` False, background votes are ignored and c* is the most
-      voted non-background class); c* = background -> the segment is no person;
+    - vote of proposal p = argmax_{m = 1..M} scores[p, m], the paper's eq. 3 over
+      the M = 5 person classes (with ``background_votes``: argmax over all six
+      classes, background included);
+    - winner c* = the class with most votes (ties: lower class index);
+      c* = background (only with ``background_votes``) -> the segment is no person;
     - detection = p* = argmax over the proposals that voted c* of scores[p, c*],
       with box boxes[p*, c*]; kept if scores[p*, c*] >= ``threshold``.
 
+    Why the person classes only by default: the paper's eq. 3 takes the argmax over
+    m in {1..M}, and its training labels every template whose IoU with the person
+    is below 0.4 as background; a segment's 5 l templates of five shapes slid over
+    +-4 strides are mostly such boxes, so with background voting the majority of a
+    well-seen person's proposals is background (measured: most people missed). The
+    score threshold on the winning proposal, not the vote, rejects non-people.
+    (``../shared/specs/perception.md`` reads the argmax as over all scores; the paper
+    is followed.)
+
     ROIs with segment -1 (dense sliding window) are each their own candidate: kept
-    if their argmax is not background and its score >= ``threshold`` (votes = 1).
+    if their argmax over all six classes is not background and its score >= ``threshold`` (votes = 1).
     Then greedy NMS across all candidates (IoU > ``nms_iou`` suppressed, class
     agnostic: one person, one detection). Returns the kept decisions, highest
     score first.
@@ -207,12 +219,17 @@ def decide(
             f"decide: scores {scores.shape} / boxes {boxes.shape} do not match {r} ROIs"
         )
     seg = np.asarray(rois.segment).reshape(-1)
-    votes_of = np.argmax(scores, axis=1) if r else np.zeros(0, np.intp)
+    if not r:
+        votes_of = np.zeros(0, np.intp)
+    elif background_votes:
+        votes_of = np.argmax(scores, axis=1)
+    else:
+        votes_of = np.argmax(scores[:, 1:], axis=1) + 1
     cands: list[Decision] = []
     # DSW ROIs: every ROI individually.
     dsw = np.flatnonzero(seg < 0)
     if dsw.size:
-        lab = votes_of[dsw]
+        lab = np.argmax(scores[dsw], axis=1)  # no vote: background is a class here
         ok = (lab != 0) & (scores[dsw, lab] >= threshold)
         cands += [Decision(int(i), int(c), 1) for i, c in zip(dsw[ok], lab[ok], strict=True)]
     # Segment proposals: majority vote per segment.
