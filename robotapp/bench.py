@@ -14,8 +14,8 @@ frames' proposals, repeated where a frame has fewer), median over the timed fram
 
 JSON keys (docs/bench.md): ``proposals_ms.median``, ``proposals_ms.p95``,
 ``rois_per_frame.proposals``, ``rois_per_frame.dsw``, ``detector_ms.proposals.median``,
-``detector_ms.dsw.median``, ``onnx_ms.rois_450``, ``dsw_speedup`` (DSW detector time / proposal detector
-time, same model, same run), ``perception_ms.median`` (the whole per-frame
+``detector_ms.dsw.median``, ``onnx_ms.rois_450``, ``dsw_speedup`` (DSW detector time /
+proposal detector time, same model, same run), ``perception_ms.median`` (the whole per-frame
 pipeline), ``stages_ms`` (median of each stage), ``clustering_ms.grid`` and
 ``clustering_ms.dbscan`` (median ms and segments per frame of both clustering methods
 on the same points), ``threads``, ``frames``, ``model``, ``model_trained``, ``machine``.

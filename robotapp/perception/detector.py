@@ -206,7 +206,8 @@ def decide(
     is followed.)
 
     ROIs with segment -1 (dense sliding window) are each their own candidate: kept
-    if their argmax over all six classes is not background and its score >= ``threshold`` (votes = 1).
+    if their argmax over all six classes is not background and its score >=
+    ``threshold`` (votes = 1).
     Then greedy NMS across all candidates (IoU > ``nms_iou`` suppressed, class
     agnostic: one person, one detection). Returns the kept decisions, highest
     score first.
