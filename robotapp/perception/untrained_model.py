@@ -154,9 +154,36 @@ def build_untrained_model(
         helper.make_node("Gemm", ["fc_relu", "bbox.w", "bbox.b"], ["deltas"], transB=1),
     ]
 
+    return save_detector(
+        nodes,
+        inits,
+        "fast_rcnn_untrained",
+        (h, w),
+        untrained_meta((h, w)).to_props(),
+        "robotapp.perception.untrained_model",
+        path,
+    )
+
+
+def save_detector(
+    nodes: list[onnx.NodeProto],
+    inits: list[TensorProto],
+    name: str,
+    input_size: tuple[int, int],
+    props: dict[str, str],
+    producer: str,
+    path: str | Path,
+) -> Path:
+    """Wrap ``nodes`` (reading ``image`` and ``rois``, writing ``scores`` and
+    ``deltas``) in a graph with the contract's inputs and outputs
+    (:mod:`robotapp.perception.model_meta`), opset 17, IR 8 (so older runtimes load
+    it), metadata ``props``; check it (``onnx.checker``, full) and write it to
+    ``path`` atomically. Returns the path."""
+    h, w = input_size
+    n_cls = len(CLASSES)
     graph = helper.make_graph(
         nodes,
-        "fast_rcnn_untrained",
+        name,
         inputs=[
             helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, h, w]),
             helper.make_tensor_value_info("rois", TensorProto.FLOAT, ["R", 5]),
@@ -168,14 +195,14 @@ def build_untrained_model(
         initializer=inits,
     )
     model = helper.make_model(
-        graph,
-        opset_imports=[helper.make_opsetid("", OPSET)],
-        producer_name="robotapp.perception.untrained_model",
+        graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name=producer
     )
     model.ir_version = 8  # opset 17 needs IR >= 8; keeps older runtimes able to load it
-    helper.set_model_props(model, untrained_meta((h, w)).to_props())
+    helper.set_model_props(model, props)
     onnx.checker.check_model(model, full_check=True)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    onnx.save(model, str(out))
+    tmp = out.with_name(out.name + ".tmp")
+    onnx.save(model, str(tmp))
+    tmp.replace(out)
     return out

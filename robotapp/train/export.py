@@ -39,10 +39,9 @@ from onnx import TensorProto, helper, numpy_helper
 from torch import nn
 
 from robotapp.perception.model_meta import ModelMeta
+from robotapp.perception.untrained_model import save_detector
 from robotapp.train.network import ConvBN, FastRCNN, Inception
 from robotapp.train.roi_align import RoIAlign
-
-OPSET = 17
 
 
 class _Graph:
@@ -168,32 +167,9 @@ def to_onnx(
         logits = _gemm(g, model.cls, hidden)
         g.node("Softmax", [logits], "scores", axis=1)
         _gemm(g, model.bbox, hidden, "deltas")
-    n_cls = model.cls.out_features
-    graph = helper.make_graph(
-        g.nodes,
-        "fast_rcnn_googlenet_xxs",
-        inputs=[
-            helper.make_tensor_value_info("image", TensorProto.FLOAT, [1, 3, h, w]),
-            helper.make_tensor_value_info("rois", TensorProto.FLOAT, ["R", 5]),
-        ],
-        outputs=[
-            helper.make_tensor_value_info("scores", TensorProto.FLOAT, ["R", n_cls]),
-            helper.make_tensor_value_info("deltas", TensorProto.FLOAT, ["R", 4 * n_cls]),
-        ],
-        initializer=g.inits,
-    )
-    onnx_model = helper.make_model(
-        graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="robotapp.train"
-    )
-    onnx_model.ir_version = 8
     props = meta.to_props()
     if training is not None:
         props["robotapp.training"] = json.dumps(training, sort_keys=True)
-    helper.set_model_props(onnx_model, props)
-    onnx.checker.check_model(onnx_model, full_check=True)
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    onnx.save(onnx_model, str(tmp))
-    tmp.replace(out)
-    return out
+    return save_detector(
+        g.nodes, g.inits, "fast_rcnn_googlenet_xxs", (h, w), props, "robotapp.train", path
+    )
