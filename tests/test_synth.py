@@ -123,6 +123,7 @@ def test_dataset_synth_splits_and_is_the_same_with_workers(tmp_path: Path) -> No
     assert sum(s["frames"] for s in splits.values()) == 24
     manifest = json.loads((tmp_path / "one" / "dataset.json").read_text())
     assert manifest["scenes"] == 6
+    assert manifest["generator"]["scene_revision"] >= 2  # written so a model card can cite it
     names = {
         split: (tmp_path / "one" / "ImageSets" / f"{split}.txt").read_text().split()
         for split in ("train", "val", "test")

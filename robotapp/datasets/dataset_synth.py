@@ -30,8 +30,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from drivers.sim.spec import SensorSpec
+from robotapp import __version__
 from robotapp.datasets.mobilityaids import MobilityAidsWriter
-from robotapp.datasets.random_scenes import random_scenario, split_of
+from robotapp.datasets.random_scenes import GENERATOR_REVISION, random_scenario, split_of
 from robotapp.datasets.synth import (
     MobilityAidsSink,
     RecordingSink,
@@ -128,6 +129,7 @@ def synth_dataset(
             writer.write_image_set(split, [n for r in results if r.split == split for n in r.names])
     manifest: dict[str, object] = {
         "format": fmt,
+        "generator": {"robotapp": __version__, "scene_revision": GENERATOR_REVISION},
         "seed": seed,
         "frames": frames,
         "scenes": scenes,

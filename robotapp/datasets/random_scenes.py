@@ -33,6 +33,11 @@ from drivers.sim.spec import (
     WallSpec,
 )
 
+#: Revision of the scene distribution below (and of the renderer's ground truth it
+#: relies on), written into ``dataset.json``: 1 = the first world; 2 = person-shaped
+#: clutter, and no labels for people in the depth camera's blind edge bands.
+GENERATOR_REVISION = 2
+
 #: Walking speeds by class (m/s), low and high.
 SPEEDS: dict[str, tuple[float, float]] = {
     "pedestrian": (0.6, 1.4),
