@@ -194,6 +194,14 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     train.add_argument("--threads", type=int, default=2, help="torch and onnxruntime threads")
     train.add_argument(
+        "--feature-stride",
+        type=int,
+        choices=(8, 16),
+        default=16,
+        help="backbone output stride (8: pool3 at stride 1)",
+    )
+    train.add_argument("--width", type=float, default=1.0, help="channel width multiplier")
+    train.add_argument(
         "--encoding",
         choices=("fixed", "minmax"),
         default="fixed",
@@ -438,6 +446,8 @@ def _train(args: argparse.Namespace) -> int:
             val_frames=args.val_frames,
             checkpoint_every=args.checkpoint_every,
             threads=args.threads,
+            feature_stride=args.feature_stride,
+            width=args.width,
             encoding=Encoding(mode=args.encoding),
         )
     except ValueError as exc:

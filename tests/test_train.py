@@ -91,17 +91,22 @@ def test_roi_align_passes_gradients_to_the_features() -> None:
     assert feat.grad is not None and feat.grad.abs().sum() > 0
 
 
-def test_network_is_googlenet_xxs_with_21_conv_and_6_max_pool_layers() -> None:
-    model = FastRCNN()
+@pytest.mark.parametrize(
+    ("stride", "width", "shape"), [(16, 1.0, (64, 17, 30)), (8, 1.5, (96, 34, 60))]
+)
+def test_network_is_googlenet_xxs_with_21_conv_and_6_max_pool_layers(
+    stride: int, width: float, shape: tuple[int, int, int]
+) -> None:
+    model = FastRCNN(stride, width)
     assert count_layers(model) == (21, 6)
     logits, deltas = model(torch.zeros(1, 3, 270, 480), torch.tensor([[0.0, 10, 10, 60, 150]]))
     assert logits.shape == (1, 6) and deltas.shape == (1, 24)
-    assert model.backbone(torch.zeros(1, 3, 270, 480)).shape == (1, 64, 17, 30)
+    assert model.backbone(torch.zeros(1, 3, 270, 480)).shape == (1, *shape)
 
 
-def _randomised_model() -> FastRCNN:
+def _randomised_model(stride: int = 16, width: float = 1.0) -> FastRCNN:
     torch.manual_seed(3)
-    model = FastRCNN()
+    model = FastRCNN(stride, width)
     with torch.no_grad():
         for m in model.modules():
             if isinstance(m, torch.nn.BatchNorm2d):
@@ -113,10 +118,11 @@ def _randomised_model() -> FastRCNN:
     return model.eval()
 
 
+@pytest.mark.parametrize(("stride", "width"), [(16, 1.0), (8, 0.75)])
 def test_onnx_export_agrees_with_torch_to_1e4_and_meets_the_model_contract(
-    tmp_path: Path,
+    tmp_path: Path, stride: int, width: float
 ) -> None:
-    model = _randomised_model()
+    model = _randomised_model(stride, width)
     meta = model_meta(TrainConfig(), "test export")
     path = to_onnx(model, meta, tmp_path / "m.onnx", {"iterations": 0})
     onnx.checker.check_model(str(path))

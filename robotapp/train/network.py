@@ -14,6 +14,10 @@ convolution, so the ONNX graph has exactly these 21 convolutions)::
 
     3 + 3 x 6 = 21 convolutions, 3 + 3 = 6 max-poolings.
 
+Options (``robotapp train --feature-stride 8 --width 1.5``): stride 8 puts pool3 at
+stride 1 (still 6 max-poolings; RoI Align at 1/8), ``width`` multiplies every
+channel count. The defaults are the shipped model's.
+
 An inception module (Szegedy et al. 2015) concatenates four branches: 1x1; 1x1 -> 3x3;
 1x1 -> 5x5; 3x3/1 max-pool -> 1x1. Widths are GoogLeNet's divided by ~8 ("xxs"), sized
 so that 450 ROIs run within the laptop's time budget on two cores.
@@ -77,30 +81,42 @@ class Inception(nn.Module):
 
 
 class Backbone(nn.Sequential):
-    """GoogLeNet-xxs up to inception 4a (module docstring); output stride 16."""
+    """GoogLeNet-xxs up to inception 4a (module docstring); output stride
+    ``feature_stride`` (16, or 8 with pool3 at stride 1); channel widths times
+    ``width``."""
 
-    def __init__(self) -> None:
+    def __init__(self, feature_stride: int = 16, width: float = 1.0) -> None:
+        if feature_stride not in (8, 16):
+            raise ValueError(f"feature_stride must be 8 or 16, got {feature_stride}")
+
+        def c(n: int) -> int:
+            return max(4, round(n * width))
+
+        a = Inception(c(48), c(16), c(16), c(24), c(8), c(12), c(12))
+        b = Inception(a.out_channels, c(24), c(24), c(40), c(8), c(16), c(16))
+        d = Inception(b.out_channels, c(16), c(16), c(24), c(8), c(12), c(12))
         super().__init__(
-            ConvBN(3, 16, 7, stride=2),
+            ConvBN(3, c(16), 7, stride=2),
             max_pool(2),
-            ConvBN(16, 16, 1),
-            ConvBN(16, 48, 3),
+            ConvBN(c(16), c(16), 1),
+            ConvBN(c(16), c(48), 3),
             max_pool(2),
-            Inception(48, 16, 16, 24, 8, 12, 12),
-            Inception(64, 24, 24, 40, 8, 16, 16),
-            max_pool(2),
-            Inception(96, 16, 16, 24, 8, 12, 12),
+            a,
+            b,
+            max_pool(2 if feature_stride == 16 else 1),
+            d,
         )
-        self.out_channels = 64
+        self.out_channels = d.out_channels
+        self.stride = feature_stride
 
 
 class FastRCNN(nn.Module):
     """image (N, 3, H, W) normalised, rois (R, 5) -> logits (R, 6), deltas (R, 24)."""
 
-    def __init__(self) -> None:
+    def __init__(self, feature_stride: int = 16, width: float = 1.0) -> None:
         super().__init__()
-        self.backbone = Backbone()
-        self.roi_align = RoIAlign((POOL, POOL), 1.0 / STRIDE, 2)
+        self.backbone = Backbone(feature_stride, width)
+        self.roi_align = RoIAlign((POOL, POOL), 1.0 / feature_stride, 2)
         self.fc = nn.Linear(self.backbone.out_channels * POOL * POOL, HIDDEN)
         self.cls = nn.Linear(HIDDEN, N_CLASSES)
         self.bbox = nn.Linear(HIDDEN, 4 * N_CLASSES)

@@ -89,6 +89,8 @@ class TrainConfig:
     checkpoint_every: int = 500
     log_every: int = 50
     threads: int = 2
+    feature_stride: int = 16
+    width: float = 1.0
     encoding: Encoding = field(default_factory=Encoding)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
 
@@ -362,7 +364,7 @@ def _train(
     batcher = Batcher(images, config, ctx)
 
     torch.manual_seed(config.seed)
-    model = FastRCNN().to(ctx.device)
+    model = FastRCNN(config.feature_stride, config.width).to(ctx.device)
     optimizer = torch.optim.SGD(
         model.parameters(), lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
     )
