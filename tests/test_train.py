@@ -282,3 +282,16 @@ def test_bad_data_paths_are_named(tmp_path: Path) -> None:
         find_sources(tmp_path)
     done = run_robotapp("train", "--data", str(tmp_path / "missing"), "--out", "x.onnx")
     assert done.returncode == 2 and "missing" in done.stderr and "not a folder" in done.stderr
+
+
+def test_resume_from_a_foreign_checkpoint_is_refused_clearly(tiny: Path, tmp_path: Path) -> None:
+    from robotapp.train.trainer import CheckpointError, train
+
+    ck = tmp_path / "ck"
+    ck.mkdir()
+    (ck / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    cfg = TrainConfig(iterations=2, rois_per_batch=16)
+    with pytest.raises(CheckpointError, match="cannot resume"):
+        train([str(tiny)], tmp_path / "m.onnx", cfg, checkpoint_dir=ck, resume=True)
+    with pytest.raises(TrainDataError, match="nothing to train on"):  # before any iteration
+        train([str(tiny)], tmp_path / "m.onnx", cfg, val=[str(tmp_path / "ck")])

@@ -69,6 +69,10 @@ PIXEL_SCALE = (1 / 127.5, 1 / 127.5, 1 / 127.5)
 CHECKPOINT = "checkpoint.pt"
 
 
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be resumed from (names the file and why)."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Training parameters (module docstring); defaults follow the paper and Fast R-CNN."""
@@ -351,6 +355,8 @@ def _train(
     torch.set_num_threads(config.threads)
     started = time.perf_counter()
     sources = [s for p in data for s in find_sources(p, image_set)]
+    for path in val:  # fail now, not at the first validation
+        find_sources(path, val_image_set)
     n_total = sum(len(s.reader) for s in sources)
     shard = list(range(ctx.rank, n_total, ctx.world))
     mine = set(shard)
@@ -373,10 +379,16 @@ def _train(
     start_it = 0
     ckpt = ckpt_dir / CHECKPOINT
     if resume and ckpt.exists():
-        state = torch.load(ckpt, map_location=ctx.device, weights_only=False)
-        model.load_state_dict(state["model"])
-        optimizer.load_state_dict(state["optimizer"])
-        start_it, history, best = state["iteration"], state["history"], state["best"]
+        try:
+            state = torch.load(ckpt, map_location=ctx.device, weights_only=False)
+            model.load_state_dict(state["model"])
+            optimizer.load_state_dict(state["optimizer"])
+            start_it, history, best = state["iteration"], state["history"], state["best"]
+        except Exception as exc:  # torch raises RuntimeError, pickle its own, dicts KeyError
+            raise CheckpointError(
+                f"{ckpt}: cannot resume from it ({type(exc).__name__}: {exc}); a checkpoint "
+                "of another --feature-stride/--width, or a damaged file?"
+            ) from exc
         if ctx.main:
             log.info("resumed from %s at iteration %d", ckpt, start_it)
     elif resume and ctx.main:
