@@ -358,12 +358,14 @@ def _train(
     for path in val:  # fail now, not at the first validation
         find_sources(path, val_image_set)
     n_total = sum(len(s.reader) for s in sources)
-    shard = list(range(ctx.rank, n_total, ctx.world))
-    mine = set(shard)
+    mine = set(range(ctx.rank, n_total, ctx.world))
     images = load_images(data, config.encoding, image_set, select=lambda k: k in mine)
-    if len(images) != len(shard):  # unreadable frames were skipped: index what we have
-        shard = shard[: len(images)]
-        n_total = len(images) * ctx.world
+    if len(images) < len(mine):
+        log.warning(
+            "%d of this rank's %d frames were unreadable and are left out",
+            len(mine) - len(images),
+            len(mine),
+        )
     counts = class_counts(images)
     if ctx.main:
         log.info("training on %d frames (this rank %d): %s", n_total, len(images), counts)
