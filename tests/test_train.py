@@ -197,6 +197,12 @@ def test_train_config_rejects_bad_values() -> None:
         TrainConfig(iterations=0)
     with pytest.raises(ValueError, match="lr"):
         TrainConfig(lr=0.0)
+    with pytest.raises(ValueError, match="val_frames"):
+        TrainConfig(val_frames=0)
+    with pytest.raises(ValueError, match="lr_step"):
+        TrainConfig(lr_step=1.5)
+    with pytest.raises(ValueError, match="width"):
+        TrainConfig(width=-1.0)
     assert TrainConfig(iterations=100, lr_step=0.5).learning_rate(49) == 0.001
     assert TrainConfig(iterations=100, lr_step=0.5).learning_rate(50) == pytest.approx(1e-4)
 

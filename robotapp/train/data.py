@@ -170,14 +170,13 @@ def iter_images(
 
 
 def load_images(
-    paths: list[str | Path],
+    sources: list[Source],
     encoding: Encoding,
-    image_set: str | None = None,
     select: Callable[[int], bool] | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[TrainImage]:
-    """All frames of ``paths`` in memory (``select`` as :func:`iter_images`)."""
-    sources = [s for p in paths for s in find_sources(p, image_set)]
+    """All frames of ``sources`` (:func:`find_sources`) in memory (``select`` as
+    :func:`iter_images`); raises :class:`TrainDataError` when none is readable."""
     total = sum(len(s.reader) for s in sources)
     out: list[TrainImage] = []
     for image in iter_images(sources, encoding, select):
@@ -185,7 +184,8 @@ def load_images(
         if progress is not None:
             progress(len(out), total)
     if not out:
-        raise TrainDataError(f"no readable frames in {', '.join(map(str, paths))}")
+        names = ", ".join(s.description for s in sources) or "no sources"
+        raise TrainDataError(f"no readable frames in {names}")
     return out
 
 

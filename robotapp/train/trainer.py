@@ -100,6 +100,7 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name in (
+            "val_frames",
             "iterations",
             "images_per_batch",
             "rois_per_batch",
@@ -115,6 +116,14 @@ class TrainConfig:
             raise ValueError("rois_per_batch must be >= images_per_batch")
         if not (self.lr > 0 and 0 <= self.momentum < 1 and self.weight_decay >= 0):
             raise ValueError("need lr > 0, 0 <= momentum < 1, weight_decay >= 0")
+        if not 0.0 <= self.lr_step <= 1.0:
+            raise ValueError(
+                f"lr_step is a fraction of the iterations in [0, 1], got {self.lr_step}"
+            )
+        if not self.width > 0:
+            raise ValueError(f"width must be > 0, got {self.width}")
+        if self.feature_stride not in (8, 16):
+            raise ValueError(f"feature_stride must be 8 or 16, got {self.feature_stride}")
 
     def learning_rate(self, iteration: int) -> float:
         """lr, times lr_gamma from iteration lr_step * iterations on."""
@@ -359,7 +368,7 @@ def _train(
         find_sources(path, val_image_set)
     n_total = sum(len(s.reader) for s in sources)
     mine = set(range(ctx.rank, n_total, ctx.world))
-    images = load_images(data, config.encoding, image_set, select=lambda k: k in mine)
+    images = load_images(sources, config.encoding, select=lambda k: k in mine)
     if len(images) < len(mine):
         log.warning(
             "%d of this rank's %d frames were unreadable and are left out",
