@@ -192,6 +192,13 @@ def _parser() -> argparse.ArgumentParser:
         "--checkpoint-dir", default=None, metavar="DIR", help="default: MODEL.onnx.ckpt/"
     )
     train.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    train.add_argument(
+        "--init",
+        default=None,
+        metavar="CKPT",
+        help="fine-tune: start from the weights of this checkpoint (file or folder), "
+        "iteration 0, fresh optimiser",
+    )
     train.add_argument("--threads", type=int, default=2, help="torch and onnxruntime threads")
     train.add_argument(
         "--feature-stride",
@@ -472,6 +479,7 @@ def _train(args: argparse.Namespace) -> int:
             checkpoint_dir=args.checkpoint_dir,
             resume=args.resume,
             progress=progress,
+            init=args.init,
         )
     except (TrainDataError, ValueError) as exc:
         print(f"robotapp: error: {exc}", file=sys.stderr)

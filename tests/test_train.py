@@ -301,3 +301,28 @@ def test_resume_from_a_foreign_checkpoint_is_refused_clearly(tiny: Path, tmp_pat
         train([str(tiny)], tmp_path / "m.onnx", cfg, checkpoint_dir=ck, resume=True)
     with pytest.raises(TrainDataError, match="nothing to train on"):  # before any iteration
         train([str(tiny)], tmp_path / "m.onnx", cfg, val=[str(tmp_path / "ck")])
+
+
+def test_init_fine_tunes_from_the_weights_of_a_checkpoint(tiny: Path, tmp_path: Path) -> None:
+    from robotapp.train.trainer import CheckpointError, train
+
+    cfg = TrainConfig(iterations=2, rois_per_batch=16, val_every=100)
+    train([str(tiny)], tmp_path / "a.onnx", cfg)
+    # one step with a vanishing rate: the weights must stay those of the checkpoint
+    still = dataclasses.replace(cfg, iterations=1, lr=1e-12, momentum=0.0, weight_decay=0.0)
+    summary = train([str(tiny)], tmp_path / "b.onnx", still, init=tmp_path / "a.onnx.ckpt")
+    assert summary["init"] == str(tmp_path / "a.onnx.ckpt") and summary["iterations"] == 1
+    a = torch.load(tmp_path / "a.onnx.ckpt" / "checkpoint.pt", weights_only=False)
+    b = torch.load(tmp_path / "b.onnx.ckpt" / "checkpoint.pt", weights_only=False)
+    assert b["iteration"] == 1  # a new run, not a continuation of a's two iterations
+    weights = [k for k in a["model"] if "running_" not in k and "num_batches" not in k]
+    for key in weights:
+        torch.testing.assert_close(b["model"][key], a["model"][key], rtol=0, atol=1e-6)
+    scratch = train([str(tiny)], tmp_path / "c.onnx", still)
+    c = torch.load(tmp_path / "c.onnx.ckpt" / "checkpoint.pt", weights_only=False)
+    assert scratch["init"] is None
+    assert any(not torch.equal(c["model"][k], a["model"][k]) for k in weights)
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="cannot take initial weights"):
+        train([str(tiny)], tmp_path / "d.onnx", still, init=bad)

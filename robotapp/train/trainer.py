@@ -33,6 +33,12 @@ figure ``robotapp evaluate`` gives. The exported model of the best validation MA
 Checkpoints (``checkpoint.pt`` in the checkpoint folder, written atomically every
 ``checkpoint_every`` iterations and at the end): model, optimiser, iteration,
 configuration, validation history. ``resume`` continues from it.
+
+Fine-tuning (``init``): the weights of an earlier run's checkpoint (a ``checkpoint.pt``
+or the folder holding one) start a new run: iteration 0, a fresh optimiser and
+learning-rate schedule, an empty history (the paper initialised from a pre-trained
+network the same way). A resumed run's own checkpoint takes precedence over ``init``,
+so a fine-tuning run can be interrupted and resumed with the same command.
 """
 
 from __future__ import annotations
@@ -311,6 +317,20 @@ def _limit(sources: list[Any], frames: int) -> list[Any]:
     ]
 
 
+def load_weights(model: torch.nn.Module, init: Path, device: torch.device) -> None:
+    """Load only the model weights of the checkpoint ``init`` (a file, or a folder
+    holding ``checkpoint.pt``) into ``model``; :class:`CheckpointError` if they do not fit."""
+    path = init / CHECKPOINT if init.is_dir() else init
+    try:
+        state = torch.load(path, map_location=device, weights_only=False)
+        model.load_state_dict(state["model"])
+    except Exception as exc:  # missing file, damaged pickle, other shapes, no "model"
+        raise CheckpointError(
+            f"{path}: cannot take initial weights from it ({type(exc).__name__}: {exc}); "
+            "a checkpoint of another --feature-stride/--width, or not a checkpoint?"
+        ) from exc
+
+
 def _save(path: Path, state: dict[str, Any]) -> None:
     tmp = path.with_name(path.name + ".tmp")
     torch.save(state, tmp)
@@ -327,6 +347,7 @@ def train(
     checkpoint_dir: str | Path | None = None,
     resume: bool = False,
     progress: Callable[[int, int, str], None] | None = None,
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train, validate, checkpoint and export (module docstring). Returns the run's
     summary (also written beside ``out`` as ``<out>.json`` by rank 0)."""
@@ -343,6 +364,7 @@ def train(
             Path(checkpoint_dir) if checkpoint_dir else Path(str(out) + ".ckpt"),
             resume,
             progress,
+            Path(init) if init else None,
         )
     finally:
         if ctx.world > 1:
@@ -360,6 +382,7 @@ def _train(
     ckpt_dir: Path,
     resume: bool,
     progress: Callable[[int, int, str], None] | None,
+    init: Path | None = None,
 ) -> dict[str, Any]:
     torch.set_num_threads(config.threads)
     started = time.perf_counter()
@@ -402,6 +425,10 @@ def _train(
             ) from exc
         if ctx.main:
             log.info("resumed from %s at iteration %d", ckpt, start_it)
+    elif init is not None:
+        load_weights(model, init, ctx.device)
+        if ctx.main:
+            log.info("weights from %s (fine-tuning: iteration 0, fresh optimiser)", init)
     elif resume and ctx.main:
         log.info("no checkpoint at %s: starting from scratch", ckpt)
     net: torch.nn.Module = model
@@ -443,7 +470,9 @@ def _train(
                     model,
                     model_meta(config, description),
                     out,
-                    _training(config, data, val, iteration, n_total, counts, best, ctx, started),
+                    _training(
+                        config, data, val, iteration, n_total, counts, best, ctx, started, init
+                    ),
                 )
         if ctx.world > 1:
             dist.barrier()
@@ -484,7 +513,7 @@ def _train(
             checkpoint(last)
     evaluate(last)
     checkpoint(last)
-    summary = _training(config, data, val, last, n_total, counts, best, ctx, started)
+    summary = _training(config, data, val, last, n_total, counts, best, ctx, started, init)
     summary["history"] = history
     if ctx.main:
         if best is None:  # no validation data: ship the last weights
@@ -503,10 +532,12 @@ def _training(
     best: dict[str, Any] | None,
     ctx: Context,
     started: float,
+    init: Path | None = None,
 ) -> dict[str, Any]:
     """What the model's ``robotapp.training`` metadata and ``<out>.json`` record."""
     return {
         "iterations": iteration,
+        "init": str(init) if init is not None else None,
         "config": json.loads(json.dumps(dataclasses.asdict(config))),
         "data": data,
         "val": val,
