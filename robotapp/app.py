@@ -66,7 +66,11 @@ def make_clock(config: AppConfig) -> Clock:
 
 
 def build_pipeline(config: AppConfig) -> PerceptionPipeline:
-    return PIPELINES[config.perception.kind][1](config.perception.options)
+    """The ``[perception]`` pipeline; one that tracks gets the ``[tracking]`` options."""
+    cls = PIPELINES[config.perception.kind][1]
+    if getattr(cls, "tracks", False):
+        return cls(config.perception.options, tracking=config.tracking)
+    return cls(config.perception.options)
 
 
 def build_behavior(config: AppConfig) -> Behavior:

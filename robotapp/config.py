@@ -30,15 +30,11 @@ from drivers import factory
 from drivers.options import option
 from robotapp.governor import MotionConfig
 from robotapp.perception.registry import PIPELINES
+from robotapp.perception.tracker import TrackerConfig
 
 
 class ConfigError(ValueError):
     """A configuration problem; the message says what, where, and what is allowed."""
-
-
-@dataclass
-class TrackingConfig:
-    """``[tracking]``: no options yet; the tracker (a later issue) brings them."""
 
 
 @dataclass
@@ -110,7 +106,7 @@ SECTIONS: dict[str, Section] = {
     "perception": Section(
         "perception pipeline", {k: cfg for k, (cfg, _) in PIPELINES.items()}, "passthrough"
     ),
-    "tracking": Section("people tracker", plain=TrackingConfig),
+    "tracking": Section("people tracker", plain=TrackerConfig),
     "guidance": Section(
         "guidance behaviour", {k: cfg for k, (cfg, _) in BEHAVIORS.items()}, "hold"
     ),
@@ -138,7 +134,7 @@ class AppConfig:
     base: Choice
     speech: Choice
     perception: Choice
-    tracking: TrackingConfig
+    tracking: TrackerConfig
     guidance: Choice
     navigation: NavigationConfig
     motion: MotionConfig

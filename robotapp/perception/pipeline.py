@@ -5,12 +5,14 @@ checked against the mount) -> Euclidean clustering into segments -> local slidin
 templates T1..T5 (5 l ROIs per segment), or the dense sliding window baseline ->
 jet colour encoding (as the model's metadata says) -> Fast R-CNN scoring with
 onnxruntime -> per-segment vote, threshold, NMS -> detections with 3D positions in
-the camera and world frames.
+the camera and world frames -> the tracker (Kalman filter, Hungarian association
+and HMM per person, :mod:`robotapp.perception.tracker`) -> tracked people.
 
-:meth:`ProposalPipeline.run` returns everything with per-stage timings;
-:meth:`ProposalPipeline.process` is the :class:`PerceptionPipeline` interface for the
-app's worker (a :class:`PeopleEstimate` whose ``detections`` are filled; tracks come
-with the tracker). Bad input never raises out of :meth:`process`: a frame with no
+:meth:`ProposalPipeline.run` returns the first half (no state) with per-stage
+timings; :meth:`ProposalPipeline.process` is the :class:`PerceptionPipeline`
+interface for the app's worker: :meth:`run`, then the tracker (stage
+``tracking``), a :class:`PeopleEstimate` with the frame's detections and the
+tracked ``people``. Bad input never raises out of :meth:`process`: a frame with no
 valid pixels, NaNs, no floor in view or another resolution gives an estimate with
 no (or correct) detections and the reason in ``notes``.
 """
@@ -38,6 +40,7 @@ from robotapp.perception.geometry import (
 )
 from robotapp.perception.ground import GroundConfig, GroundResult, remove_ground
 from robotapp.perception.templates import TemplateConfig, dsw_rois, local_templates
+from robotapp.perception.tracker import Tracker, TrackerConfig
 from robotapp.perception.types import PeopleEstimate
 
 
@@ -79,10 +82,18 @@ class PipelineResult:
 
 
 class ProposalPipeline:
-    """Depth frame in, detections out (see the module docstring)."""
+    """Depth frame in, detections and tracked people out (see the module docstring)."""
 
-    def __init__(self, config: ProposalPipelineConfig, detector: Detector | None = None) -> None:
+    tracks = True  # takes the [tracking] options (robotapp.app.build_pipeline)
+
+    def __init__(
+        self,
+        config: ProposalPipelineConfig,
+        detector: Detector | None = None,
+        tracking: TrackerConfig | None = None,
+    ) -> None:
         self.config = config
+        self.tracker = Tracker(tracking or TrackerConfig())
         self.detector = detector or Detector(
             DetectorConfig(
                 model_path=Path(config.model),
@@ -103,10 +114,14 @@ class ProposalPipeline:
     # -- the PerceptionPipeline interface ---------------------------------------------------
     def process(self, frame: DepthFrame) -> PeopleEstimate:
         result = self.run(frame)
+        tick = perf_counter()
+        people = self.tracker.update(result.detections, frame)
+        result.times.ms["tracking"] = _ms(tick)
         return PeopleEstimate(
             seq=frame.seq,
             stamp=frame.stamp,
             odom=frame.odom,
+            people=people,
             detections=tuple(result.detections),
             stage_ms=dict(result.times.ms),
             notes=tuple(result.notes),

@@ -27,12 +27,18 @@ CLASSES: tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class TrackedPerson:
-    """One tracked person.
+    """One tracked person (:mod:`robotapp.perception.tracker`).
 
     position = (x, y) and velocity = (vx, vy) in the world frame (m, m/s) with
-    2x2 covariances; class_probs = p(x_t | c_1:t) over :data:`CLASSES`;
-    age_frames = frames since the track started; is_matched = a detection updated
-    it this frame; is_occluded = predicted only, inside the field of view.
+    2x2 covariances; class_probs = p(x_t | c_1:t) over :data:`CLASSES` (the HMM);
+    age_frames = frames since the track started (1 on its first frame);
+    frames_since_match = frames since a detection last updated it (0: this frame);
+    is_matched = a detection updated it this frame; in_fov = the person's floor
+    position is inside the camera's field of view this frame; is_occluded = in the
+    field of view, not matched, and something nearer hides it in the depth image.
+    box = the image box (x1, y1, x2, y2) in depth-image pixels where the person is
+    expected (the last detection's box moved to the track's position), or None;
+    last_label / last_score = class index and score of the last matched detection.
     """
 
     track_id: int
@@ -44,11 +50,26 @@ class TrackedPerson:
     age_frames: int
     is_matched: bool
     is_occluded: bool
+    frames_since_match: int = 0
+    in_fov: bool = True
+    box: tuple[float, float, float, float] | None = None
+    last_label: int = 0
+    last_score: float = 0.0
+
+    @property
+    def label_index(self) -> int:
+        """Index of the most probable class."""
+        return int(np.argmax(self.class_probs))
 
     @property
     def label(self) -> str:
         """The most probable class."""
-        return CLASSES[int(np.argmax(self.class_probs))]
+        return CLASSES[self.label_index]
+
+    @property
+    def probability(self) -> float:
+        """The probability of the most probable class."""
+        return float(np.max(self.class_probs))
 
 
 @dataclass(frozen=True)

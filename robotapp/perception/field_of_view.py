@@ -1,0 +1,75 @@
+"""Where a floor position lies in the depth camera's view (for the tracker's HMM).
+
+A world (odometry-frame) point p_w on the floor goes to the optical frame by the
+inverse of the robot pose (x_r, y_r, yaw_r) and of the camera mount:
+
+    p_b = R_wb^T (p_w - t_wb),   p_o = R_bo^T (p_b - t_bo)
+
+and projects to u = fx X / Z + cx (the intrinsics of the frame, never a fixed image
+width). A person standing at p_w is *in the field of view* when
+
+    min_range_m <= Z <= max_range_m   and
+    band + fx r / Z <= u <= W - band - fx r / Z
+
+with W the image width, band = ``edge_band_fraction`` W (the Kinect v2's registered
+qHD depth has no data in about 10 % of the width at each side) and r the body's
+half width: the whole body is inside the columns that have depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.types import CameraMount, Intrinsics, Pose2D
+from robotapp.perception.geometry import base_to_world_matrix, optical_to_base_matrix
+
+
+def world_to_optical(points_world: np.ndarray, odom: Pose2D, mount: CameraMount) -> np.ndarray:
+    """(N, 2) or (N, 3) world points (z = 0 when 2-D) -> (N, 3) optical points."""
+    p = np.asarray(points_world, dtype=np.float64).reshape(len(points_world), -1)
+    if p.shape[1] == 2:
+        p = np.column_stack([p, np.zeros(len(p))])
+    r_wb, t_wb = base_to_world_matrix(odom)
+    r_bo, t_bo = optical_to_base_matrix(mount)
+    base = (p - t_wb) @ r_wb  # row form of R^T (p - t)
+    return (base - t_bo) @ r_bo
+
+
+@dataclass(frozen=True)
+class FieldOfView:
+    """The camera's view of the floor for one frame (module docstring)."""
+
+    intrinsics: Intrinsics
+    mount: CameraMount
+    odom: Pose2D
+    min_range_m: float = 0.5
+    max_range_m: float = 8.0
+    edge_band_fraction: float = 0.0
+    body_half_width_m: float = 0.25
+
+    def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(u (N,), Z (N,)) of floor points: image column and optical depth."""
+        opt = world_to_optical(points_world, self.odom, self.mount)
+        z = opt[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(z > 0, self.intrinsics.fx * opt[:, 0] / z + self.intrinsics.cx, np.nan)
+        return u, z
+
+    def contains(self, points_world: np.ndarray) -> np.ndarray:
+        """(N,) bool: the person standing at each floor point is in view."""
+        if len(points_world) == 0:
+            return np.zeros(0, bool)
+        u, z = self.project(points_world)
+        width = float(self.intrinsics.width)
+        band = self.edge_band_fraction * width
+        with np.errstate(divide="ignore", invalid="ignore"):
+            margin = self.intrinsics.fx * self.body_half_width_m / z
+            inside = (
+                (z >= self.min_range_m)
+                & (z <= self.max_range_m)
+                & (u >= band + margin)
+                & (u <= width - band - margin)
+            )
+        return np.asarray(inside & np.isfinite(u))
