@@ -11,14 +11,21 @@ model (``robotapp.perception.untrained_model``) is built in the cache (the timin
 a Fast R-CNN of that shape, not of the trained network). ``onnx_ms.rois_450`` is the
 network alone (one ONNX Runtime run, image + exactly 450 ROIs taken from the
 frames' proposals, repeated where a frame has fewer), median over the timed frames.
+The whole perception includes the tracker (``ProposalPipeline.process``: the first half,
+then the tracker with the committed parameters ``config/params/synthetic.toml``).
+``tracker_ms.people_50``: one tracker update with 50 people walking in view (detections
+from their true positions plus 5 cm noise, one in five missed each frame, so matched,
+unmatched-in-view and hidden tracks all occur), on a rendered frame's depth image,
+median over 100 frames after 20 of warm-up.
 
 JSON keys (docs/bench.md): ``proposals_ms.median``, ``proposals_ms.p95``,
 ``rois_per_frame.proposals``, ``rois_per_frame.dsw``, ``detector_ms.proposals.median``,
-``detector_ms.dsw.median``, ``onnx_ms.rois_450``, ``dsw_speedup`` (DSW detector time /
-proposal detector time, same model, same run), ``perception_ms.median`` (the whole per-frame
-pipeline), ``stages_ms`` (median of each stage), ``clustering_ms.grid`` and
-``clustering_ms.dbscan`` (median ms and segments per frame of both clustering methods
-on the same points), ``threads``, ``frames``, ``model``, ``model_trained``, ``machine``.
+``detector_ms.dsw.median``, ``onnx_ms.rois_450``, ``tracker_ms.people_50``,
+``dsw_speedup`` (DSW detector time / proposal detector time, same model, same run),
+``perception_ms.median`` (the whole per-frame pipeline, tracker included),
+``stages_ms`` (median of each stage), ``clustering_ms.grid`` and ``clustering_ms.dbscan``
+(median ms and segments per frame of both clustering methods on the same points),
+``threads``, ``frames``, ``model``, ``model_trained``, ``machine``.
 """
 
 from __future__ import annotations
@@ -36,6 +43,8 @@ PROPOSAL_STAGES = ("backproject", "ground", "clustering", "templates")
 SCENARIO = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "five_people.toml"
 #: The model the project ships (models/README.md).
 SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "detector.onnx"
+#: The tracking parameters estimated for it (robotapp estimate-params).
+SHIPPED_PARAMS = Path(__file__).resolve().parents[1] / "config" / "params" / "synthetic.toml"
 
 
 def machine() -> str:
@@ -92,6 +101,7 @@ def run_bench(
     """Time the pipeline; returns the JSON-able result (module docstring)."""
     from robotapp.datasets.sample import default_cache_dir
     from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
+    from robotapp.perception.tracker import TrackerConfig
     from robotapp.perception.untrained_model import build_untrained_model
 
     if model is None and SHIPPED_MODEL.is_file():
@@ -103,13 +113,17 @@ def run_bench(
             build_untrained_model(model)
     rendered = render_frames(frames + warmup)
     config = ProposalPipelineConfig(model=str(model), threads=threads)
-    pipeline = ProposalPipeline(config)
+    tracking = TrackerConfig(params=str(SHIPPED_PARAMS) if SHIPPED_PARAMS.is_file() else "")
+    pipeline = ProposalPipeline(config, tracking=tracking)
     dsw = ProposalPipeline(dataclasses.replace(config, rois="dsw"), detector=pipeline.detector)
     total, proposals, detector, rois, onnx_450 = [], [], [], [], []
     stages: dict[str, list[float]] = {}
     for k, frame in enumerate(rendered):
         started = time.perf_counter()
-        result = pipeline.run(frame)
+        result = pipeline.run(frame)  # then the tracker: what process() does
+        tick = time.perf_counter()
+        pipeline.tracker.update(result.detections, frame)
+        result.times.ms["tracking"] = (time.perf_counter() - tick) * 1e3
         elapsed = (time.perf_counter() - started) * 1e3
         if k < warmup:
             continue
@@ -133,6 +147,7 @@ def run_bench(
         "rois_per_frame": {"proposals": round(float(np.mean(rois)), 1), "dsw": dsw_rois},
         "detector_ms": {"proposals": _stats(detector), "dsw": _stats(dsw_detector)},
         "onnx_ms": {"rois_450": _stats(onnx_450)},
+        "tracker_ms": {"people_50": _stats(_tracker_ms(rendered[0], tracking, 50))},
         "dsw_speedup": round(dsw_median / det_median, 1) if det_median > 0 else None,
         "perception_ms": _stats(total),
         "stages_ms": {name: round(float(np.median(v)), 2) for name, v in stages.items()},
@@ -163,6 +178,43 @@ def _network_ms(pipeline: Any, frame: Any, boxes: np.ndarray, count: int) -> flo
     started = time.perf_counter()
     detector.session.run(["scores", "deltas"], {"image": image, "rois": rois})
     return (time.perf_counter() - started) * 1e3
+
+
+def _tracker_ms(frame: Any, tracking: Any, people: int, frames: int = 120) -> list[float]:
+    """ms of each tracker update with ``people`` walking in view (module docstring)."""
+    from robotapp.perception.detection_types import Detection
+    from robotapp.perception.field_of_view import world_to_optical
+    from robotapp.perception.tracker import Tracker
+
+    rng = np.random.default_rng(0)
+    cols = int(np.ceil(np.sqrt(people)))
+    start = np.array([[2.0 + 0.8 * (k // cols), -2.4 + 0.8 * (k % cols)] for k in range(people)])
+    velocity = rng.normal(0.0, 0.3, (people, 2))
+    labels = rng.integers(1, 6, people)
+    tracker = Tracker(tracking)
+    intr, dt = frame.intrinsics, 1 / 15
+    times = []
+    for t in range(frames):
+        xy = start + velocity * t * dt
+        dets = []
+        for k in np.flatnonzero(rng.random(people) > 0.2):
+            z = xy[k] + rng.normal(0.0, 0.05, 2)
+            opt = world_to_optical(np.array([[*z, 0.0], [*z, 1.7]]), frame.odom, frame.mount)
+            u = intr.fx * opt[:, 0] / opt[:, 2] + intr.cx
+            v = intr.fy * opt[:, 1] / opt[:, 2] + intr.cy
+            half = 0.25 * intr.fx / opt[0, 2]
+            scores = np.full(6, 0.01)
+            scores[labels[k]] = 0.95
+            box = (float(u[0] - half), float(v[1]), float(u[0] + half), float(v[0]))
+            dets.append(
+                Detection(box, int(labels[k]), scores, k, float(opt[0, 2]), tuple(opt[0]), tuple(z))
+            )
+        moved = dataclasses.replace(frame, stamp=t * dt)
+        started = time.perf_counter()
+        tracker.update(dets, moved)
+        if t >= 20:
+            times.append((time.perf_counter() - started) * 1e3)
+    return times
 
 
 def _clustering_methods(frames: list[Any], pipeline: Any, count: int = 10) -> dict[str, Any]:
@@ -210,6 +262,11 @@ def format_table(result: dict[str, Any]) -> str:
         ("detector on DSW (ms, median)", str(result["detector_ms"]["dsw"]["median"]), ""),
         ("network alone, 450 ROIs (ms, median)", str(result["onnx_ms"]["rois_450"]["median"]), ""),
         ("DSW speedup", str(result["dsw_speedup"]), ">= 10"),
+        (
+            "tracker update, 50 people (ms, median)",
+            str(result["tracker_ms"]["people_50"]["median"]),
+            "< 2",
+        ),
         (
             "whole perception (ms, median / p95)",
             f"{result['perception_ms']['median']} / {result['perception_ms']['p95']}",

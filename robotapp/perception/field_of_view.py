@@ -37,6 +37,34 @@ def world_to_optical(points_world: np.ndarray, odom: Pose2D, mount: CameraMount)
     return (base - t_bo) @ r_bo
 
 
+class FloorProjector:
+    """World floor points -> image pixels for one frame, the transform computed once:
+    p_o = A p_w + b with A = R_bo^T R_wb^T and b = -R_bo^T (R_wb^T t_wb + t_bo)."""
+
+    def __init__(self, intrinsics: Intrinsics, mount: CameraMount, odom: Pose2D) -> None:
+        r_wb, t_wb = base_to_world_matrix(odom)
+        r_bo, t_bo = optical_to_base_matrix(mount)
+        self.intrinsics = intrinsics
+        self.a = r_bo.T @ r_wb.T
+        self.b = -r_bo.T @ (r_wb.T @ t_wb + t_bo)
+
+    def optical(self, points_world: np.ndarray) -> np.ndarray:
+        """(N, 2) floor points (z = 0) or (N, 3) points -> (N, 3) optical points."""
+        p = np.asarray(points_world, dtype=np.float64).reshape(len(points_world), -1)
+        if p.shape[1] == 2:
+            return p @ self.a[:, :2].T + self.b
+        return p @ self.a.T + self.b
+
+    def pixels(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u, v, Z) of (N, 2) floor points; u, v NaN where Z <= 0."""
+        opt = self.optical(points_world)
+        z = opt[:, 2]
+        k = self.intrinsics
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(z > 0, 1.0 / z, np.nan)
+        return k.fx * opt[:, 0] * inv + k.cx, k.fy * opt[:, 1] * inv + k.cy, z
+
+
 @dataclass(frozen=True)
 class FieldOfView:
     """The camera's view of the floor for one frame (module docstring)."""
@@ -51,17 +79,17 @@ class FieldOfView:
 
     def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u (N,), Z (N,)) of floor points: image column and optical depth."""
-        opt = world_to_optical(points_world, self.odom, self.mount)
-        z = opt[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.where(z > 0, self.intrinsics.fx * opt[:, 0] / z + self.intrinsics.cx, np.nan)
+        u, _, z = FloorProjector(self.intrinsics, self.mount, self.odom).pixels(points_world)
         return u, z
 
     def contains(self, points_world: np.ndarray) -> np.ndarray:
         """(N,) bool: the person standing at each floor point is in view."""
         if len(points_world) == 0:
             return np.zeros(0, bool)
-        u, z = self.project(points_world)
+        return self.contains_pixels(*self.project(points_world))
+
+    def contains_pixels(self, u: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """:meth:`contains` from already projected columns ``u`` and depths ``z``."""
         width = float(self.intrinsics.width)
         band = self.edge_band_fraction * width
         with np.errstate(divide="ignore", invalid="ignore"):

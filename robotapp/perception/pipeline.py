@@ -162,6 +162,18 @@ class ProposalPipeline:
         times.ms["templates"] = _ms(tick)
         return segments, rois, ground
 
+    def encode(self, frame: DepthFrame) -> tuple[np.ndarray, tuple[int, int] | None]:
+        """The colour-encoded depth image the detector scores, as the model's metadata
+        says, and the ``source_size`` to pass to :meth:`Detector.score` with it (None:
+        the image is at depth-image resolution)."""
+        if self.encoding == "jet-minmax":  # min and max over the whole image
+            return jet_encode(frame.depth, mode="minmax"), None
+        # a fixed range: encode the depth already resized to the model's input
+        lo, hi = self.encoding_range
+        meta = self.detector.meta
+        small = resize_nearest(frame.depth, meta.input_height, meta.input_width)
+        return jet_encode(small, mode="fixed", min_m=lo, max_m=hi), frame.depth.shape[:2]
+
     def run(self, frame: DepthFrame) -> PipelineResult:
         """The whole first half on one frame, with per-stage milliseconds."""
         times = StageTimes()
@@ -170,15 +182,7 @@ class ProposalPipeline:
         detections: list[Detection] = []
         if len(rois):
             tick = perf_counter()
-            lo, hi = self.encoding_range
-            source = None
-            if self.encoding == "jet-minmax":  # min and max over the whole image
-                image = jet_encode(frame.depth, mode="minmax")
-            else:  # a fixed range: encode the depth already resized to the model's input
-                meta = self.detector.meta
-                small = resize_nearest(frame.depth, meta.input_height, meta.input_width)
-                image = jet_encode(small, mode="fixed", min_m=lo, max_m=hi)
-                source = frame.depth.shape[:2]
+            image, source = self.encode(frame)
             times.ms["encoding"] = _ms(tick)
             tick = perf_counter()
             detections = self.detector.detect(

@@ -51,7 +51,7 @@ from scipy.optimize import linear_sum_assignment
 from drivers.options import option
 from drivers.types import DepthFrame
 from robotapp.perception.detection_types import Detection
-from robotapp.perception.field_of_view import FieldOfView, world_to_optical
+from robotapp.perception.field_of_view import FieldOfView, FloorProjector
 from robotapp.perception.tracking_params import TrackingParams, generic_params
 from robotapp.perception.types import TrackedPerson
 
@@ -207,13 +207,7 @@ class Tracker:
     def observation_cov(self, det_world: np.ndarray, frame: DepthFrame) -> np.ndarray:
         """R_j = Rot(theta) R_cam Rot(theta)^T with theta the bearing of the detection
         from the camera in the world frame (radial, lateral) -> (x, y)."""
-        odom, mount = frame.odom, frame.mount
-        cam_x = odom.x + math.cos(odom.yaw) * mount.x - math.sin(odom.yaw) * mount.y
-        cam_y = odom.y + math.sin(odom.yaw) * mount.x + math.cos(odom.yaw) * mount.y
-        theta = math.atan2(det_world[1] - cam_y, det_world[0] - cam_x)
-        c, s = math.cos(theta), math.sin(theta)
-        rot = np.array([[c, -s], [s, c]])
-        return rot @ self.params.observation_cov @ rot.T
+        return self._observation_covs(np.asarray(det_world, float).reshape(1, 2), frame)[0]
 
     def _new_filter(self, z: np.ndarray, r: np.ndarray) -> KalmanFilter:
         kf = KalmanFilter(dim_x=4, dim_z=2)
@@ -245,7 +239,9 @@ class Tracker:
             tr.age += 1
         dets = [d for d in detections if np.all(np.isfinite(d.position_world))]
         z = np.array([d.position_world for d in dets], dtype=np.float64).reshape(-1, 2)
-        r = np.array([self.observation_cov(zj, frame) for zj in z]).reshape(-1, 2, 2)
+        r = self._observation_covs(z, frame)
+        projector = FloorProjector(frame.intrinsics, frame.mount, frame.odom)
+        det_px = np.column_stack(projector.pixels(z)) if len(z) else np.zeros((0, 3))
         pairs = self._associate(z, r)
         matched_tracks = {i for i, _ in pairs}
         matched_dets = {j for _, j in pairs}
@@ -255,23 +251,24 @@ class Tracker:
             tr, det = self.tracks[i], dets[j]
             tr.kf.update(z[j].reshape(2, 1), R=r[j])
             tr.belief = hmm.correct(tr.belief @ t_dt, det.label)
-            tr.matched, tr.since_match, tr.occluded = True, 0, False
+            tr.matched, tr.since_match, tr.occluded, tr.in_fov = True, 0, False, True
             tr.last_label, tr.last_score = det.label, det.score
-            tr.offsets = self._offsets(det, frame)
-        fov = self._fov(frame)
-        unmatched = [tr for k, tr in enumerate(self.tracks) if k not in matched_tracks]
-        if unmatched:
-            inside = fov.contains(np.array([tr.position for tr in unmatched]))
-            for tr, in_view in zip(unmatched, inside, strict=True):
+            tr.offsets = _offsets(det.box, det_px[j])
+        if self.tracks:  # where everyone is in the image now (one transform per frame)
+            u, v, zc = projector.pixels(np.array([tr.position for tr in self.tracks]))
+            for k, tr in enumerate(self.tracks):
+                tr.box = _moved_box(tr.offsets, u[k], v[k], zc[k])
+            inside = self._fov(frame).contains_pixels(u, zc)
+            for k, tr in enumerate(self.tracks):
+                if k in matched_tracks:
+                    continue
                 tr.matched = False
                 tr.since_match += 1
-                tr.in_fov = bool(in_view)
-                tr.occluded = bool(in_view) and self._hidden(tr, frame)
+                tr.in_fov = bool(inside[k])
+                tr.occluded = tr.in_fov and self._hidden(tr.box, float(zc[k]), frame.depth)
                 predicted = tr.belief @ t_dt
                 observable = tr.in_fov and not tr.occluded
                 tr.belief = hmm.correct(predicted, 0) if observable else predicted
-        for k in matched_tracks:  # matched: in view by construction of the detection
-            self.tracks[k].in_fov = True
         self.tracks = [tr for tr in self.tracks if not self._dead(tr)]
         for j, det in enumerate(dets):
             if j in matched_dets:
@@ -281,12 +278,22 @@ class Tracker:
                 if np.min(np.hypot(*(existing - z[j]).T)) < cfg.min_separation_m:
                     continue
             tr = Track(self._next_id, self._new_filter(z[j], r[j]), hmm.start(det.label), det)
-            tr.offsets = self._offsets(det, frame)
+            tr.offsets = _offsets(det.box, det_px[j])
             self._next_id += 1
             self.tracks.append(tr)
-        for tr in self.tracks:
-            tr.box = self._box(tr, frame)
         return tuple(self._report(tr) for tr in self.tracks if tr.age >= cfg.report_min_age)
+
+    def _observation_covs(self, z: np.ndarray, frame: DepthFrame) -> np.ndarray:
+        """(D, 2, 2): :meth:`observation_cov` of each detection, vectorised."""
+        if not len(z):
+            return np.zeros((0, 2, 2))
+        odom, mount = frame.odom, frame.mount
+        cam_x = odom.x + math.cos(odom.yaw) * mount.x - math.sin(odom.yaw) * mount.y
+        cam_y = odom.y + math.sin(odom.yaw) * mount.x + math.cos(odom.yaw) * mount.y
+        theta = np.arctan2(z[:, 1] - cam_y, z[:, 0] - cam_x)
+        c, s = np.cos(theta), np.sin(theta)
+        rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (D, 2, 2)
+        return rot @ self.params.observation_cov @ np.swapaxes(rot, 1, 2)
 
     def _associate(self, z: np.ndarray, r: np.ndarray) -> list[tuple[int, int]]:
         """Hungarian pairs (track index, detection index) within the gates."""
@@ -324,40 +331,12 @@ class Tracker:
         too_vague = sx > self.config.delete_sigma_m and sy > self.config.delete_sigma_m
         return too_vague or float(tr.belief[0]) > self.config.delete_background
 
-    # -- image boxes ----------------------------------------------------------------------------
-    @staticmethod
-    def _floor_pixel(world_xy: np.ndarray, frame: DepthFrame) -> tuple[float, float, float]:
-        opt = world_to_optical(np.asarray(world_xy, float).reshape(1, 2), frame.odom, frame.mount)
-        zc = float(opt[0, 2])
-        if zc <= 0:
-            return math.nan, math.nan, zc
-        k = frame.intrinsics
-        return k.fx * opt[0, 0] / zc + k.cx, k.fy * opt[0, 1] / zc + k.cy, zc
-
-    def _offsets(self, det: Detection, frame: DepthFrame) -> np.ndarray | None:
-        u, v, zc = self._floor_pixel(np.asarray(det.position_world), frame)
-        if not math.isfinite(u):
-            return None
-        return (np.asarray(det.box, float) - np.array([u, v, u, v])) * zc
-
-    def _box(self, tr: Track, frame: DepthFrame) -> tuple[float, float, float, float] | None:
-        """The last detection's box moved to where the track is now (scaled by 1/Z)."""
-        if tr.offsets is None:
-            return None
-        u, v, zc = self._floor_pixel(tr.position, frame)
-        if not math.isfinite(u):
-            return None
-        b = np.array([u, v, u, v]) + tr.offsets / zc
-        return (float(b[0]), float(b[1]), float(b[2]), float(b[3]))
-
-    def _hidden(self, tr: Track, frame: DepthFrame) -> bool:
+    def _hidden(self, box: tuple[float, ...] | None, zc: float, depth: np.ndarray) -> bool:
         """Most valid depth samples in the central part of the track's expected box are
-        nearer than the track by ``occlusion_margin_m``."""
-        box = self._box(tr, frame)
+        nearer than the track by ``occlusion_margin_m`` (about 12 x 12 samples)."""
         if box is None:
             return False
-        _, _, zc = self._floor_pixel(tr.position, frame)
-        h, w = frame.depth.shape[:2]
+        h, w = depth.shape[:2]
         x1, y1, x2, y2 = box
         cx, bw, bh = 0.5 * (x1 + x2), x2 - x1, y2 - y1
         c0, c1 = int(max(0, cx - 0.25 * bw)), int(min(w, cx + 0.25 * bw + 1))
@@ -365,12 +344,12 @@ class Tracker:
         if c1 <= c0 or r1 <= r0:
             return False
         step = max(1, int(min(c1 - c0, r1 - r0) // 12))
-        patch = np.asarray(frame.depth[r0:r1:step, c0:c1:step], dtype=np.float64)
+        patch = depth[r0:r1:step, c0:c1:step]
         valid = patch[np.isfinite(patch) & (patch > 0)]
         if valid.size == 0:
             return False
         nearer = np.count_nonzero(valid < zc - self.config.occlusion_margin_m)
-        return nearer > self.config.occlusion_fraction * valid.size
+        return bool(nearer > self.config.occlusion_fraction * valid.size)
 
     # -- output ---------------------------------------------------------------------------------
     @staticmethod
@@ -392,3 +371,22 @@ class Tracker:
             last_label=tr.last_label,
             last_score=tr.last_score,
         )
+
+
+def _offsets(box: Sequence[float], floor_px: np.ndarray) -> np.ndarray | None:
+    """(box - (u, v, u, v)) * Z: the box relative to its floor point's pixel (u, v) at
+    depth Z, so that it can be moved to another floor point and rescaled by 1/Z."""
+    u, v, zc = floor_px
+    if not (math.isfinite(u) and zc > 0):
+        return None
+    return (np.asarray(box, float) - np.array([u, v, u, v])) * zc
+
+
+def _moved_box(
+    offsets: np.ndarray | None, u: float, v: float, zc: float
+) -> tuple[float, float, float, float] | None:
+    """The box of ``offsets`` at floor pixel (u, v), depth Z: (u, v, u, v) + offsets / Z."""
+    if offsets is None or not (math.isfinite(u) and zc > 0):
+        return None
+    b = np.array([u, v, u, v]) + offsets / zc
+    return (float(b[0]), float(b[1]), float(b[2]), float(b[3]))

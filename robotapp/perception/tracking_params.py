@@ -107,7 +107,7 @@ class TrackingParams:
 
     def to_toml(self) -> str:
         def vec(v: np.ndarray) -> str:
-            return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
+            return "[" + ", ".join(f"{float(x):.10g}" for x in v) + "]"
 
         def mat(m: np.ndarray) -> str:
             return "[\n" + "".join(f"    {vec(row)},\n" for row in m) + "]"
