@@ -113,13 +113,21 @@ def _parser() -> argparse.ArgumentParser:
         "--config",
         default=None,
         metavar="FILE",
-        help="take [perception] options from this configuration",
+        help="take [perception] and [tracking] options from this configuration",
     )
     evaluate.add_argument(
         "--params",
         default=None,
         metavar="FILE",
-        help="parameter file recorded with the result (tracker params later)",
+        help="a file recorded with the result (not used; the tracker's: --tracking-params)",
+    )
+    evaluate.add_argument(
+        "--tracking-params",
+        default=None,
+        metavar="FILE",
+        help="tracking parameter file (robotapp estimate-params; default: [tracking] params "
+        "of --config, else config/params/synthetic.toml where it exists, else the "
+        "tracker's generic defaults)",
     )
     evaluate.add_argument(
         "--image-set",
@@ -130,6 +138,46 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--json", required=True, metavar="OUT", help="result file (JSON)")
     evaluate.add_argument(
         "--report", default=None, metavar="DIR", help="report.md and PNG plots here"
+    )
+
+    estimate = sub.add_parser(
+        "estimate-params",
+        help="estimate the tracker's parameters (HMM, KF noise) from labelled data",
+        description="The paper's way (III-C): measurement model and prior from the "
+        "detector's proposals, transitions and KF noise from the ground truth "
+        "(robotapp/evaluation/estimate_params.py).",
+    )
+    estimate.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        metavar="DIR",
+        help="validation data: a recording, a folder above recordings, a MobilityAids "
+        "folder or a scenario (repeatable)",
+    )
+    estimate.add_argument("--model", required=True, metavar="FILE", help="ONNX detector")
+    estimate.add_argument(
+        "--out", required=True, metavar="PARAMS.toml", help="e.g. config/params/<name>.toml"
+    )
+    estimate.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the detector on N frames spread over the data (default: all)",
+    )
+    estimate.add_argument(
+        "--image-set",
+        default="val",
+        metavar="NAME",
+        help="MobilityAids ImageSets list of --data (if present; default val)",
+    )
+    estimate.add_argument(
+        "--alpha",
+        type=float,
+        default=1.0,
+        metavar="A",
+        help="Dirichlet pseudo-counts on unobserved class transitions (default 1)",
     )
 
     train = sub.add_parser(
@@ -359,11 +407,19 @@ def _evaluate(args: argparse.Namespace) -> int:
     import json
 
     from robotapp.datasets.sample import default_cache_dir
-    from robotapp.evaluation.run import collect, expand_input, open_source, score
+    from robotapp.evaluation.run import (
+        collect,
+        expand_input,
+        open_source,
+        score,
+        tracker_config,
+    )
     from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
+    from robotapp.perception.tracking_params import TrackingParams
     from robotapp.progress import Progress
 
     options = ProposalPipelineConfig(model="")
+    tracking_base = None
     if args.config:
         config = _load(args.config, [])
         if config is None:
@@ -375,6 +431,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             )
             return EXIT_USAGE
         options = config.perception.options
+        tracking_base = config.tracking
     if args.model:
         options = dataclasses.replace(options, model=str(Path(args.model).resolve()))
     if not options.model or not Path(options.model).is_file():
@@ -391,6 +448,13 @@ def _evaluate(args: argparse.Namespace) -> int:
         except OSError as exc:
             print(f"robotapp: error: --params {args.params}: {exc}", file=sys.stderr)
             return EXIT_USAGE
+    tracking = tracker_config(args.tracking_params, tracking_base)
+    if tracking.params:
+        try:
+            TrackingParams.load(tracking.params)
+        except ValueError as exc:  # ParamsError names the file and key
+            print(f"robotapp: error: tracking parameters: {exc}", file=sys.stderr)
+            return EXIT_USAGE
     cache = default_cache_dir()
     sources = []
     for name in args.inputs:
@@ -406,7 +470,7 @@ def _evaluate(args: argparse.Namespace) -> int:
             print(f"robotapp: error: {exc}", file=sys.stderr)
             return EXIT_USAGE
     pipeline = ProposalPipeline(options)
-    collected = collect(sources, pipeline, Progress("evaluate").update)
+    collected = collect(sources, pipeline, Progress("evaluate").update, tracking)
     result = score(
         collected,
         options.model,
@@ -414,15 +478,77 @@ def _evaluate(args: argparse.Namespace) -> int:
         {**params, "perception": dataclasses.asdict(options)},
     )
     Path(args.json).write_text(json.dumps(result, indent=2, default=str) + "\n")
-    det = result["detector"]
+    det, fw, mot = result["detector"], result["framework"], result["mot"]
     print(
         f"{collected.frames} frames, {result['people']} people: detector MAP {det['map']}, "
-        f"framework MAP {result['framework']['raw']['map']}; written to {args.json}"
+        f"framework MAP raw {fw['raw']['map']} / KF {(fw['kf'] or {}).get('map')} / "
+        f"KF+HMM {(fw['kf_hmm'] or {}).get('map')}, MOTA {(mot or {}).get('mota')} "
+        f"(tracking parameters: {tracking.params or 'generic defaults'}); "
+        f"written to {args.json}"
     )
     if args.report:
         from robotapp.evaluation.report import write_report
 
         print(f"report: {write_report(result, Path(args.report))}")
+    return EXIT_OK
+
+
+def _estimate_params(args: argparse.Namespace, argv: list[str]) -> int:
+    import shlex
+
+    from robotapp.datasets.sample import default_cache_dir
+    from robotapp.evaluation.estimate_params import EstimateError, describe_source, gather
+    from robotapp.evaluation.estimate_params import estimate as estimate_params
+    from robotapp.evaluation.run import expand_input, open_source
+    from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
+    from robotapp.progress import Progress
+
+    if args.frames is not None and args.frames < 1:
+        print("robotapp: error: --frames must be >= 1", file=sys.stderr)
+        return EXIT_USAGE
+    if not (args.alpha >= 0 and args.alpha < float("inf")):
+        print(f"robotapp: error: --alpha must be >= 0, got {args.alpha}", file=sys.stderr)
+        return EXIT_USAGE
+    model = Path(args.model)
+    if not model.is_file():
+        print(f"robotapp: error: --model {model}: no such file", file=sys.stderr)
+        return EXIT_USAGE
+    cache = default_cache_dir()
+    sources = []
+    for name in args.data:
+        path = Path(name)
+        if not path.exists():
+            print(
+                f"robotapp: error: --data {path}: no such recording, dataset or scenario",
+                file=sys.stderr,
+            )
+            return EXIT_USAGE
+        try:
+            sources.extend(open_source(p, args.image_set, cache) for p in expand_input(path))
+        except ValueError as exc:  # RecordingError, DatasetError, ScenarioError
+            print(f"robotapp: error: --data {path}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+    pipeline = ProposalPipeline(ProposalPipelineConfig(model=str(model.resolve())))
+    started = time.perf_counter()
+    gathered = gather(sources, pipeline, args.frames, Progress("estimate-params").update)
+    command = shlex.join(["robotapp", *argv])
+    try:
+        params = estimate_params(
+            gathered,
+            alpha=args.alpha,
+            source=describe_source(command, args.data, args.model, gathered),
+            score_threshold=pipeline.detector.config.score_threshold,
+        )
+    except EstimateError as exc:
+        print(f"robotapp: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    params.extra["wall_s"] = round(time.perf_counter() - started, 1)
+    params.save(args.out)
+    print(
+        f"{gathered.frames} frames, {gathered.proposals} proposals, "
+        f"{params.extra['pairs']} detection pairs, {params.extra['transitions']} transitions "
+        f"in {params.extra['wall_s']} s; written to {args.out}"
+    )
     return EXIT_OK
 
 
@@ -531,6 +657,8 @@ def main(argv: list[str] | None = None) -> int:
         return _evaluate(args)
     if args.command == "train":
         return _train(args)
+    if args.command == "estimate-params":
+        return _estimate_params(args, sys.argv[1:] if argv is None else list(argv))
     config = _load(args.config, args.overrides)
     if config is None:
         return EXIT_USAGE

@@ -154,7 +154,7 @@ def test_framework_table(report):
     _, text = report
     assert _cells(_row(text, "| raw |")) == ["raw", "41.11", "47.37", "62.22", "64.77"]
     assert _cells(_row(text, "| +KF |")) == ["+KF", "43.33", "47.80", "64.44", "67.57"]
-    assert _cells(_row(text, "| +KF+HMM")) == [
+    assert _cells(_row(text, "| +KF+HMM (")) == [
         "+KF+HMM (not available)",
         NA,
         "51.98",
@@ -199,10 +199,77 @@ def test_untrained_model_and_missing_tracker(tmp_path):
     assert UNTRAINED_WARNING in text
     assert text.index(UNTRAINED_WARNING) < text.index("## Detector")  # in the header
     assert "Tracker not available" in text
+    assert "**Tracking parameters:** n/a (no tracker)" in text
     assert _cells(_row(text, "| MOTA")) == ["MOTA (%)", NA, "62.19"]
+    assert _cells(_row(text, "| +KF (not available)"))[1] == NA
+    assert _cells(_row(text, "| +KF+HMM - raw"))[1:] == [NA, "+4.61", NA, "+8.56"]
     assert "Confusion matrix not available" in text
     for name in FIGURES:
         _assert_png(tmp_path / name)
+
+
+def _tracked_result() -> dict:
+    """A result with every tracker figure, as ``robotapp evaluate`` writes it now."""
+    result = _fake_result()
+    result["framework"]["kf_hmm"] = {"map": 0.4611, "recall": 0.7022}
+    result["mot"] = {
+        "mota": 0.8123,
+        "motp": 0.1567,
+        "motp_m": 0.1567,
+        "id_switches": 3,
+        "false_positives": 12,
+        "misses": 80,
+        "matches": 900,
+        "n_gt": 980,
+        "frames": 300,
+        "radius_m": 0.5,
+    }
+    result["params"]["tracking"] = {
+        "params_file": "config/params/synthetic.toml",
+        "params_source": "robotapp estimate-params on synthetic data",
+        "options": {"gate_chi2": 5.991},
+    }
+    return result
+
+
+def test_tracker_rows_gain_and_mot_beside_the_paper(tmp_path):
+    text = write_report(_tracked_result(), tmp_path).read_text(encoding="utf-8")
+    framework = _section(text, "## Framework: raw")
+    assert _cells(_row(framework, "| +KF+HMM |")) == ["+KF+HMM", "46.11", "51.98", "70.22", "73.33"]
+    assert _cells(_row(framework, "| +KF+HMM - raw")) == [
+        "+KF+HMM - raw (points)",
+        "+5.00",
+        "+4.61",
+        "+8.00",
+        "+8.56",
+    ]
+    assert "not available" not in framework
+    mot = _section(text, "## Tracking: CLEAR MOT")
+    assert _cells(_row(mot, "| MOTA")) == ["MOTA (%)", "81.23", "62.19"]
+    assert _cells(_row(mot, "| MOTP (m")) == ["MOTP (m, position error)", "0.157 m", NA]
+    assert _cells(_row(mot, "| ID switches")) == ["ID switches", "3", NA]
+    assert _cells(_row(mot, "| misses")) == ["misses", "80", NA]
+    assert _cells(_row(mot, "| matches")) == ["matches", "900", NA]
+    assert _cells(_row(mot, "| ground truth")) == ["ground truth (person-frames)", "980", NA]
+    assert "Tracker not available" not in text
+    # which tracking parameters: in the header and beside the tracker's figures
+    header = text.split("## Detector", 1)[0]
+    assert "**Tracking parameters:** `config/params/synthetic.toml`" in header
+    assert "`config/params/synthetic.toml`" in framework and "`config/params/synthetic.toml`" in mot
+    for name in FIGURES:
+        _assert_png(tmp_path / name)
+
+
+def test_generic_tracking_parameters_and_no_world_truth(tmp_path):
+    result = _tracked_result()
+    result["mot"] = None  # MobilityAids data: tracks, but no world ground truth
+    result["params"]["tracking"]["params_file"] = ""
+    text = write_report(result, tmp_path).read_text(encoding="utf-8")
+    assert "**Tracking parameters:** the tracker's generic defaults" in text
+    mot = _section(text, "## Tracking: CLEAR MOT")
+    assert "No world ground truth" in mot and "Tracker not available" not in mot
+    assert _cells(_row(mot, "| MOTA")) == ["MOTA (%)", NA, "62.19"]
+    assert _cells(_row(text, "| +KF+HMM |"))[1] == "46.11"
 
 
 def test_bench_report(tmp_path):

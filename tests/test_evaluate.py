@@ -7,12 +7,25 @@ from pathlib import Path
 
 import pytest
 
-from robotapp.evaluation.run import Collected, score
+from robotapp.evaluation import run as evaluation_run
+from robotapp.evaluation.run import (
+    TRACK_SETS,
+    Collected,
+    collect,
+    open_source,
+    score,
+    tracker_config,
+)
 from robotapp.evaluation.types import GtBox, Hypothesis
+from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
+from robotapp.perception.tracker import TrackerConfig
 from robotapp.perception.untrained_model import build_untrained_model
 from tests.helpers import SMALL_SENSOR, run_robotapp
 
 ROOT = Path(__file__).resolve().parents[1]
+SHIPPED_MODEL = ROOT / "models" / "detector.onnx"
+#: the first second of a bundled scenario: 15 frames of five people 2-6 m away
+BUNDLED = ROOT / "config" / "scenarios" / "five_people.toml"
 SCENE = """
 name = "eval_small"
 duration_s = 0.6
@@ -49,7 +62,13 @@ def test_evaluate_writes_every_key_and_the_report(tmp_path: Path, model: Path) -
         "crutches",
         "walker",
     }
-    assert data["mot"] is None and data["framework"]["kf"] is None  # no tracker yet
+    for stage in ("raw", "kf", "kf_hmm"):  # numbers (the untrained model finds nothing)
+        assert isinstance(data["framework"][stage]["map"], float), stage
+        assert isinstance(data["framework"][stage]["recall"], float), stage
+    mot = data["mot"]
+    assert mot["n_gt"] == 3 and mot["frames"] == 3 and isinstance(mot["mota"], float)
+    assert set(mot) >= {"mota", "motp", "id_switches", "false_positives", "misses", "matches"}
+    assert data["params"]["tracking"]["params_source"]  # which tracking parameters were used
     assert set(data["by_distance"]) == {"3", "4", "5", "6", "7", "10"}
     assert data["model_trained"] is False and data["data"].startswith("synthetic world")
     assert (report / "report.md").read_text().count("untrained") >= 1
@@ -139,3 +158,121 @@ def test_evaluate_takes_a_folder_above_recordings(tmp_path: Path, model: Path) -
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
     assert data["frames"] == 6 and data["data"].count("synthetic recording") == 2
+
+
+# ------------------------------------------------------------------------- the tracker
+
+
+@pytest.fixture(scope="module")
+def shipped_pipeline() -> ProposalPipeline:
+    return ProposalPipeline(ProposalPipelineConfig(model=str(SHIPPED_MODEL)))
+
+
+@pytest.fixture(scope="module")
+def bundled_source(tmp_path_factory: pytest.TempPathFactory):
+    """The first second of config/scenarios/five_people.toml, synthesised once."""
+    tmp = tmp_path_factory.mktemp("bundled")
+    text = BUNDLED.read_text()
+    assert "duration_s = 10.0" in text
+    scene = tmp / "five_people.toml"
+    scene.write_text(text.replace("duration_s = 10.0", "duration_s = 1.0"))
+    return open_source(scene, None, tmp / "cache")
+
+
+@pytest.fixture(scope="module")
+def tracked_twice(bundled_source, shipped_pipeline) -> tuple[Collected, Collected]:
+    """The bundled source evaluated once, and as two sources one after the other."""
+    config = TrackerConfig()  # generic parameters: independent of config/params/
+    once = collect([bundled_source], shipped_pipeline, tracking=config)
+    twice = collect([bundled_source, bundled_source], shipped_pipeline, tracking=config)
+    return once, twice
+
+
+def test_a_bundled_scenario_fills_kf_kf_hmm_and_mot(tracked_twice) -> None:
+    once, _ = tracked_twice
+    assert once.frames == 15 and set(once.tracks) == set(TRACK_SETS)
+    result = score(once, "shipped", True, {})
+    for stage in ("raw", "kf", "kf_hmm"):
+        figures = result["framework"][stage]
+        assert 0.0 < figures["map"] <= 1.0 and 0.0 < figures["recall"] <= 1.0, stage
+    mot = result["mot"]
+    assert mot["frames"] == 15 and mot["n_gt"] > 15 and mot["matches"] > 0
+    assert -1.0 <= mot["mota"] <= 1.0 and 0.0 <= mot["motp"] <= 0.5
+    assert mot["motp_m"] == mot["motp"]
+    assert mot["matches"] + mot["misses"] == mot["n_gt"]
+    tracking = result["params"]["tracking"]
+    assert tracking["params_file"] == "" and "generic" in tracking["params_source"]
+
+
+def test_track_hypotheses_carry_track_ids_and_the_right_classes(tracked_twice) -> None:
+    once, _ = tracked_twice
+    kf, kf_hmm = once.tracks["kf"], once.tracks["kf_hmm"]
+    assert kf and kf_hmm
+    assert all(isinstance(h.track_id, int) and h.track_id > 0 for h in kf + kf_hmm)
+    assert all(h.world is not None and h.distance_m is not None for h in kf)
+    assert all(h.cls != "background" and 0.0 < h.score <= 1.0 for h in kf + kf_hmm)
+    assert all(h.track_id is None for h in once.hypotheses)  # raw detections: no ids
+    assert min(h.frame for h in kf) >= 1  # reported from 2 frames of age on
+    per_frame = [(h.frame, h.track_id) for h in kf]
+    assert len(per_frame) == len(set(per_frame))  # one hypothesis per track and frame
+    # the KF+HMM set is the same tracks (less any whose most likely class is background)
+    assert {(h.frame, h.track_id) for h in kf_hmm} <= set(per_frame)
+
+
+def test_sources_do_not_leak_tracks_into_each_other(tracked_twice) -> None:
+    once, twice = tracked_twice
+    assert twice.frames == 2 * once.frames
+    second = [h for h in twice.tracks["kf"] if h.frame >= once.frames]
+    # a fresh tracker per source: nothing is reported on the second source's first frame
+    assert second and min(h.frame for h in second) >= once.frames + 1
+    first_ids = {h.track_id for h in once.tracks["kf"]}
+    assert {h.track_id for h in second} == first_ids  # ids start again at 1
+    a, b = score(once, "m", True, {})["mot"], score(twice, "m", True, {})["mot"]
+    assert b["n_gt"] == 2 * a["n_gt"] and b["id_switches"] == 2 * a["id_switches"]
+    assert b["mota"] == pytest.approx(a["mota"])  # no switch across the sources
+
+
+def test_mobilityaids_data_gives_no_mot(tmp_path: Path, shipped_pipeline) -> None:
+    from robotapp.datasets.dataset_synth import synth_dataset
+
+    data = tmp_path / "ma"
+    synth_dataset(data, frames=3, seed=4, workers=1, frames_per_scene=3, fmt="mobilityaids")
+    source = open_source(data, None, tmp_path / "cache")
+    collected = collect([source], shipped_pipeline, tracking=TrackerConfig())
+    assert collected.frames == 3 and not collected.mot_frames
+    result = score(collected, "shipped", True, {})
+    assert result["mot"] is None
+    assert isinstance(result["framework"]["kf"], dict)
+    assert isinstance(result["framework"]["kf_hmm"], dict)
+    assert "generic" in result["params"]["tracking"]["params_source"]
+
+
+def test_tracking_parameters_default_to_the_synthetic_file_where_it_exists(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    default = tmp_path / "synthetic.toml"
+    monkeypatch.setattr(evaluation_run, "DEFAULT_TRACKING_PARAMS", default)
+    assert tracker_config().params == ""  # not there: the generic defaults
+    default.write_text("")
+    assert tracker_config().params == str(default)
+    assert tracker_config("mine.toml").params == "mine.toml"
+    assert tracker_config(None, TrackerConfig(params="cfg.toml")).params == "cfg.toml"
+    assert tracker_config(None, TrackerConfig(gate_chi2=9.21)).gate_chi2 == 9.21
+
+
+def test_evaluate_refuses_bad_tracking_parameters(tmp_path: Path, model: Path) -> None:
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("prior = [1.0]\n")
+    result = run_robotapp(
+        "evaluate",
+        str(scene),
+        "--model",
+        str(model),
+        "--tracking-params",
+        str(bad),
+        "--json",
+        str(tmp_path / "x.json"),
+    )
+    assert result.returncode == 2 and "bad.toml" in result.stderr

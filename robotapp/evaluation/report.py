@@ -6,9 +6,14 @@
 
 The result dict holds rates as fractions 0..1; the tables print them as percentages
 like the paper. Missing values (None, NaN, absent keys, a missing tracker) print as
-"n/a" and are drawn as absent. Plots use ``matplotlib.figure.Figure`` directly (the
-Agg canvas, no pyplot and no global state), so reports can be written from any thread
-or a headless service.
+"n/a" and are drawn as absent. The framework table has the tracker's rows (+KF: track
+boxes with the last detection's class and score; +KF+HMM: the HMM's class and
+probability) and the gain of +KF+HMM over the raw detections beside the paper's; the
+CLEAR MOT table names the tracking parameters (``params.tracking``) and says why MOT
+is missing when it is (no tracker, or data without world ground truth).
+
+Plots use ``matplotlib.figure.Figure`` directly (the Agg canvas, no pyplot and no
+global state), so reports can be written from any thread or a headless service.
 """
 
 from __future__ import annotations
@@ -308,12 +313,30 @@ def _header(result: Mapping) -> list[str]:
         f" (MobilityAids; {paper.DETECTOR_GPU} GPU). Rates are percentages; {NA} = not available.",
         "",
     ]
+    lines[-1:-1] = [f"- **Tracking parameters:** {_tracking_params(result)}"]
     params = result.get("params")
     if isinstance(params, Mapping) and params:
         lines += ["<details><summary>Parameters</summary>", "", "```json"]
         lines.append(json.dumps(params, indent=2, sort_keys=True, default=str))
         lines += ["```", "", "</details>", ""]
     return lines
+
+
+def _tracking_params(result: Mapping) -> str:
+    """Which tracking parameters the result used: the file, or the generic defaults."""
+    tracking = _get(result, "params", "tracking")
+    if not isinstance(tracking, Mapping):
+        return f"{NA} (no tracker)"
+    name = tracking.get("params_file")
+    source = tracking.get("params_source")
+    text = _code(name) if name else "the tracker's generic defaults"
+    return text + (f" ({_cell(source)})" if source and name else "")
+
+
+def _gain(ours: Any, base: Any) -> str:
+    """``ours - base`` in percentage points, signed, or n/a."""
+    a, b = _num(ours), _num(base)
+    return NA if a is None or b is None else f"{100.0 * (a - b):+.2f}"
 
 
 def _detector_section(result: Mapping) -> list[str]:
@@ -355,12 +378,26 @@ def _framework_section(result: Mapping) -> list[str]:
                 _pct(paper.FRAMEWORK_RECALL[stage]),
             ]
         )
+    raw, best = _get(result, "framework", "raw"), _get(result, "framework", "kf_hmm")
+    rows.append(
+        [
+            "+KF+HMM - raw (points)",
+            _gain(_get(best, "map"), _get(raw, "map")),
+            _gain(paper.FRAMEWORK_MAP["kf_hmm"], paper.FRAMEWORK_MAP["raw"]),
+            _gain(_get(best, "recall"), _get(raw, "recall")),
+            _gain(paper.FRAMEWORK_RECALL["kf_hmm"], paper.FRAMEWORK_RECALL["raw"]),
+        ]
+    )
     header = ["stage", "MAP ours", "MAP paper", "recall ours", "recall paper"]
     return [
         "## Framework: raw detections, +KF, +KF+HMM",
         "",
         f"**Source:** ours: {_src(result)}; paper: MobilityAids Test set 2. Ground truth and"
         " hypotheses paired per frame by IoU (Hungarian); outside the field of view not counted.",
+        "",
+        "raw = the detections; +KF = the tracks' expected boxes with the class and score of"
+        " each track's last detection; +KF+HMM = the same boxes with the HMM's most likely"
+        f" class and its probability. Tracking parameters: {_tracking_params(result)}.",
         "",
         *_table(header, rows),
         "",
@@ -395,15 +432,33 @@ def _mot_section(result: Mapping) -> list[str]:
         "",
     ]
     if not isinstance(mot, Mapping):
-        lines += ["Tracker not available: no CLEAR MOT figures (all n/a).", ""]
+        if isinstance(_get(result, "params", "tracking"), Mapping):
+            why = (
+                "No world ground truth (MobilityAids data has none): no CLEAR MOT figures"
+                " (all n/a)."
+            )
+        else:
+            why = "Tracker not available: no CLEAR MOT figures (all n/a)."
+        lines += [why, ""]
         mot = {}
+    else:
+        radius = _fixed(mot.get("radius_m", 0.5), 2, " m")
+        lines += [
+            "Ground truth = the people in the field of view at their true floor position;"
+            " hypotheses = the tracks in the field of view; matched within"
+            f" {radius} on the floor. Tracking parameters: {_tracking_params(result)}.",
+            "",
+        ]
+    motp = mot.get("motp", mot.get("motp_m"))
     rows = [
         ["MOTA (%)", _pct(mot.get("mota")), _pct(paper.MOTA)],
-        ["MOTP (m, position error)", _fixed(mot.get("motp"), 3, " m"), NA],
+        ["MOTP (m, position error)", _fixed(motp, 3, " m"), NA],
         ["MOTP (paper's own %, not comparable)", NA, f"{paper.MOTP_PERCENT:.2f} %"],
         ["ID switches", _count(mot.get("id_switches")), NA],
         ["false positives", _count(mot.get("false_positives")), NA],
         ["misses", _count(mot.get("misses")), NA],
+        ["matches", _count(mot.get("matches")), NA],
+        ["ground truth (person-frames)", _count(mot.get("n_gt")), NA],
     ]
     lines += [
         *_table(["metric", "ours", "paper"], rows),

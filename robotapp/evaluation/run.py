@@ -12,12 +12,35 @@ Ground truth per frame (:class:`~robotapp.evaluation.types.GtBox`):
   view, occluded people included (MobilityAids has no amodal boxes: its labelled
   boxes are used);
 - distance: the body centre's camera z (MobilityAids: its ``depth``); the MAP by
-  distance is the framework MAP within each range, as in the paper (whose "all"
-  equals its framework MAP).
+  distance is the framework MAP of the raw detections within each range, as in the
+  paper (whose "all" equals its framework MAP).
 
-Hypotheses: the pipeline's detections (class = the segment's vote, score = that
-class's probability). The KF and KF + HMM hypothesis sets and CLEAR MOT need the
-tracker (a later issue): they are reported as missing (None), never faked.
+Hypothesis sets, each scored by the framework evaluation:
+
+- ``raw``: the pipeline's detections (``ProposalPipeline.run``: class = the segment's
+  vote, score = that class's probability, no track id);
+- ``kf`` (the paper's "+KF"): per frame, every track the
+  :class:`~robotapp.perception.tracker.Tracker` reports that has an expected image
+  box: box = ``track.box``, class = ``CLASSES[track.last_label]`` and score =
+  ``track.last_score`` (the last matched detection's), world = ``track.position``,
+  track_id, in_fov = ``track.in_fov``;
+- ``kf_hmm`` (the paper's "+KF+HMM"): the same tracks with class = the HMM's most
+  likely class (``track.label``) and score = its probability
+  (``track.probability``); a track whose most likely class is background is left out.
+
+The detections feed a tracker of collect()'s own, fresh for each source (recording,
+scenario, MobilityAids folder), so no track leaks from one source into the next; its
+options and parameter file are the ``tracking`` argument (:func:`tracker_config`: by
+default the repository's ``config/params/synthetic.toml`` where it exists, else the
+tracker's generic defaults).
+
+CLEAR MOT (:func:`~robotapp.evaluation.mot.clear_mot`, radius ``MOT_RADIUS_M`` on the
+floor): per frame, ground truth = the people of the amodal ground truth (in the
+field of view, with an amodal box) at their true world position, hypotheses = the
+reported tracks with ``in_fov`` at ``track.position``. Ids are made unique per source,
+so a person of one source never continues in another. Only recordings give MOT (they
+have world ground truth); MobilityAids data does not, and with no recording at all
+the result's ``mot`` is None.
 """
 
 from __future__ import annotations
@@ -33,6 +56,7 @@ import numpy as np
 
 from drivers.types import CameraMount, DepthFrame, Pose2D
 from robotapp.evaluation import detection
+from robotapp.evaluation.mot import MotFrame, clear_mot
 from robotapp.evaluation.types import (
     EVAL_CLASSES,
     MIN_HEIGHT_PX,
@@ -40,9 +64,21 @@ from robotapp.evaluation.types import (
     GtBox,
     Hypothesis,
 )
-from robotapp.perception.types import CLASSES
+from robotapp.perception.field_of_view import world_to_optical
+from robotapp.perception.tracker import Tracker, TrackerConfig
+from robotapp.perception.tracking_params import TrackingParams, generic_params
+from robotapp.perception.types import CLASSES, TrackedPerson
 
 DISTANCE_BINS = (3, 4, 5, 6, 7, 10)
+#: Hypothesis sets from the tracker (module docstring), as the result's framework keys.
+TRACK_SETS: tuple[str, ...] = ("kf", "kf_hmm")
+#: CLEAR MOT match radius on the floor, metres.
+MOT_RADIUS_M = 0.5
+#: The tracking parameters used when none are named: ``robotapp estimate-params`` on the
+#: synthetic data (generic defaults while the file does not exist).
+DEFAULT_TRACKING_PARAMS = (
+    Path(__file__).resolve().parents[2] / "config" / "params" / "synthetic.toml"
+)
 
 log = logging.getLogger("robotapp.evaluation")
 
@@ -58,6 +94,12 @@ class Collected:
     people: set[tuple[str, int]] = dataclasses.field(default_factory=set)
     sources: list[str] = dataclasses.field(default_factory=list)
     skipped: list[str] = dataclasses.field(default_factory=list)  # unreadable frames, why
+    #: tracker hypotheses per set of TRACK_SETS ("kf", "kf_hmm"); absent: not tracked
+    tracks: dict[str, list[Hypothesis]] = dataclasses.field(default_factory=dict)
+    #: CLEAR MOT frames of the sources with world ground truth (recordings)
+    mot_frames: list[MotFrame] = dataclasses.field(default_factory=list)
+    mot_sources: int = 0  # sources that gave MOT frames
+    tracking: dict[str, Any] | None = None  # the tracker's options and parameters used
 
 
 def _difficult(box: tuple[float, float, float, float], fraction: float | None) -> bool:
@@ -102,19 +144,89 @@ def open_source(path: Path, image_set: str | None, cache: Path) -> tuple[Any, Ca
     return reader, CameraMount(z=1.0), f"hospital data: MobilityAids {image_set or 'all'} ({path})"
 
 
+def tracker_config(params: str | None = None, base: TrackerConfig | None = None) -> TrackerConfig:
+    """The evaluation's tracker options: ``base`` (default: the ``[tracking]`` defaults)
+    with ``params`` as its parameter file; without ``params``, ``base.params`` where set,
+    else :data:`DEFAULT_TRACKING_PARAMS` where that file exists, else "" (the tracker's
+    generic defaults)."""
+    base = base or TrackerConfig()
+    if params:
+        chosen = str(params)
+    elif base.params:
+        chosen = base.params
+    else:
+        chosen = str(DEFAULT_TRACKING_PARAMS) if DEFAULT_TRACKING_PARAMS.is_file() else ""
+    return dataclasses.replace(base, params=chosen)
+
+
+def _load_params(config: TrackerConfig) -> TrackingParams:
+    """``config.params`` loaded (ParamsError, a ValueError, if unusable) or the generic
+    defaults when it is empty."""
+    return TrackingParams.load(config.params) if config.params else generic_params()
+
+
+def tracking_description(config: TrackerConfig, params: TrackingParams) -> dict[str, Any]:
+    """What the result records of the tracker: its parameter file ("" = generic
+    defaults), that file's ``source`` line, and every ``[tracking]`` option."""
+    return {
+        "params_file": config.params,
+        "params_source": params.source,
+        "options": dataclasses.asdict(config),
+    }
+
+
+def track_hypotheses(
+    k: int, tracks: Iterable[TrackedPerson], frame: DepthFrame
+) -> dict[str, list[Hypothesis]]:
+    """Frame ``k``'s hypotheses of the sets ``kf`` and ``kf_hmm`` (module docstring) from
+    the reported ``tracks``: only tracks with a box; distance = the track position's
+    camera z (None when not in front of the camera)."""
+    out: dict[str, list[Hypothesis]] = {name: [] for name in TRACK_SETS}
+    for t in tracks:
+        if t.box is None:
+            continue
+        z = float(world_to_optical(np.array([t.position]), frame.odom, frame.mount)[0, 2])
+        distance = z if math.isfinite(z) and z > 0 else None
+        box = tuple(float(v) for v in t.box)
+        world = (float(t.position[0]), float(t.position[1]))
+        last = CLASSES[t.last_label]
+        if t.last_label != 0:  # detections are never background; kept for safety
+            out["kf"].append(
+                Hypothesis(k, last, box, t.last_score, distance, t.track_id, world, t.in_fov)
+            )
+        if t.label_index != 0:
+            out["kf_hmm"].append(
+                Hypothesis(k, t.label, box, t.probability, distance, t.track_id, world, t.in_fov)
+            )
+    return out
+
+
 def collect(
     sources: Iterable[tuple[Any, CameraMount, str]],
     pipeline: Any,
     progress: Callable[[int, int], None] | None = None,
+    tracking: TrackerConfig | None = None,
 ) -> Collected:
-    """Run ``pipeline`` on every frame of every source; gather ground truth and hypotheses."""
+    """Run ``pipeline`` on every frame of every source; gather ground truth, the raw
+    detections and, from a :class:`Tracker` fed those detections (``tracking``, default
+    :func:`tracker_config`; reset for each source), the ``kf`` / ``kf_hmm`` hypotheses
+    and the CLEAR MOT frames of the recordings (module docstring)."""
     from robotapp.datasets.recording_dataset import RecordingDataset
 
-    out = Collected()
+    config = tracking if tracking is not None else tracker_config()
+    params = _load_params(config)
+    out = Collected(tracks={name: [] for name in TRACK_SETS})
+    out.tracking = tracking_description(config, params)
+    gt_ids: dict[tuple[int, int], int] = {}  # (source, person id) -> MOT id
+    hyp_ids: dict[tuple[int, int], int] = {}  # (source, track id) -> MOT id
     sources = list(sources)
     total = sum(len(ds) for ds, _, _ in sources)
-    for dataset, mount, description in sources:
+    for source_index, (dataset, mount, description) in enumerate(sources):
         out.sources.append(description)
+        tracker = Tracker(config, params)  # fresh: no track and no id from the last source
+        with_world = isinstance(dataset, RecordingDataset)
+        if with_world:
+            out.mot_sources += 1
         for index, frame in enumerate(dataset):
             k = out.frames
             try:
@@ -139,11 +251,12 @@ def collect(
                     )
                 )
                 out.people.add((description, a.track_id if a.track_id is not None else -1))
-            if isinstance(dataset, RecordingDataset):
+            amodal: list[GtBox] = []
+            if with_world:
                 _, people = dataset.truth(index)
                 for p in people:
                     if p.in_fov and p.amodal_box is not None:
-                        out.amodal.append(
+                        amodal.append(
                             GtBox(
                                 k,
                                 p.cls,
@@ -156,15 +269,31 @@ def collect(
                             )
                         )
             else:
-                out.amodal.extend(
+                amodal = [
                     dataclasses.replace(g, difficult=False) for g in out.visible if g.frame == k
-                )
-            for d in pipeline.run(depth_frame).detections:
+                ]
+            out.amodal.extend(amodal)
+            detections = pipeline.run(depth_frame).detections
+            for d in detections:
                 distance = d.distance_m if math.isfinite(d.distance_m) else None
                 world = d.position_world if distance is not None else None
                 out.hypotheses.append(
                     Hypothesis(
                         k, CLASSES[d.label], tuple(d.box), d.score, distance, None, world, True
+                    )
+                )
+            tracks = tracker.update(detections, depth_frame)
+            for name, hyps in track_hypotheses(k, tracks, depth_frame).items():
+                out.tracks[name].extend(hyps)
+            if with_world:
+                truth = [g for g in amodal if g.world is not None and g.track_id is not None]
+                shown = [t for t in tracks if t.in_fov]
+                out.mot_frames.append(
+                    MotFrame(
+                        tuple(_uid(gt_ids, source_index, g.track_id) for g in truth),
+                        np.array([g.world for g in truth], dtype=float).reshape(-1, 2),
+                        tuple(_uid(hyp_ids, source_index, t.track_id) for t in shown),
+                        np.array([t.position for t in shown], dtype=float).reshape(-1, 2),
                     )
                 )
             out.frames += 1
@@ -173,16 +302,62 @@ def collect(
     return out
 
 
+def _uid(ids: dict[tuple[int, int], int], source: int, local: int) -> int:
+    """A MOT id unique over all sources for ``local`` of source ``source``."""
+    return ids.setdefault((source, int(local)), len(ids) + 1)
+
+
 def _nan_to_none(value: float) -> float | None:
     return None if value is None or (isinstance(value, float) and math.isnan(value)) else value
+
+
+def _mot(collected: Collected) -> dict[str, Any] | None:
+    """CLEAR MOT of the collected MOT frames, or None when no source had world truth."""
+    if not collected.mot_sources:
+        return None
+    r = clear_mot(collected.mot_frames, MOT_RADIUS_M)
+    motp = _nan_to_none(float(r.motp))
+    return {
+        "mota": _nan_to_none(float(r.mota)),
+        "motp": motp,
+        "motp_m": motp,
+        "id_switches": r.id_switches,
+        "false_positives": r.false_positives,
+        "misses": r.misses,
+        "matches": r.matches,
+        "n_gt": r.n_gt,
+        "frames": r.frames,
+        "radius_m": MOT_RADIUS_M,
+    }
 
 
 def score(
     collected: Collected, model: str, model_trained: bool, params: dict[str, Any]
 ) -> dict[str, Any]:
-    """The evaluation result (docs/evaluation.md): rates as fractions, None where missing."""
+    """The evaluation result (docs/evaluation.md): rates as fractions, None where missing.
+
+    ``framework.<raw|kf|kf_hmm>`` = {map, recall} of :func:`detection.framework_eval` on
+    the amodal ground truth and that hypothesis set (None: the set was not collected);
+    ``mot`` = CLEAR MOT of the recordings' frames ({mota, motp (= motp_m, metres),
+    id_switches, false_positives, misses, matches, n_gt, frames}; None without world
+    ground truth); ``params.tracking`` = the tracker's parameters (None: no tracker).
+    """
     det = detection.mean_ap(collected.visible, collected.hypotheses, EVAL_CLASSES)
     framework = detection.framework_eval(collected.amodal, collected.hypotheses, EVAL_CLASSES)
+    tracked: dict[str, dict[str, float | None] | None] = {}
+    for name in TRACK_SETS:
+        hyps = collected.tracks.get(name)
+        if hyps is None:
+            tracked[name] = None
+            continue
+        res = detection.framework_eval(collected.amodal, hyps, EVAL_CLASSES)
+        tracked[name] = {
+            "map": _nan_to_none(float(res.map)),
+            "recall": _nan_to_none(float(res.recall)),
+        }
+    mot = _mot(collected)
+    if collected.tracking is not None:
+        params = {**params, "tracking": collected.tracking}
     # as the paper's distance figure (its "all" equals its framework MAP): framework MAP
     bins = detection.by_distance(
         collected.amodal, collected.hypotheses, DISTANCE_BINS, framework=True
@@ -198,14 +373,13 @@ def score(
             "ap": {cls: _nan_to_none(float(v)) for cls, v in det.ap.items()},
             "curves": curves,
         },
-        "mot": None,  # needs tracks: the tracker is a later issue
+        "mot": mot,
         "framework": {
             "raw": {
                 "map": _nan_to_none(float(framework.map)),
                 "recall": _nan_to_none(float(framework.recall)),
             },
-            "kf": None,
-            "kf_hmm": None,
+            **tracked,
         },
         "by_distance": {str(k): _nan_to_none(float(bins[f"<{k}"])) for k in DISTANCE_BINS},
         "confusion": {
