@@ -105,3 +105,16 @@ def test_bad_models_are_refused_with_the_reason() -> None:
         bad = m.transition.copy()
         bad[1] = [0.0, 1.5, -0.5, 0.0, 0.0, 0.0]  # sums to 1, one entry negative
         ClassModel(m.prior, m.measurement, bad)
+
+
+def test_tempered_observations() -> None:
+    """weight 0: no evidence; 1: the paper's update; w: likelihood M[:, c]^w."""
+    model = _six_class_model()
+    b = model.start(3)
+    np.testing.assert_allclose(model.correct(b, 0, 0.0), b)
+    np.testing.assert_allclose(model.correct(b, 0, 1.0), model.correct(b, 0))
+    w = 1 / 3
+    expected = b * model.measurement[:, 0] ** w
+    np.testing.assert_allclose(model.correct(b, 0, w), expected / expected.sum())
+    three = model.correct(model.correct(model.correct(b, 0, w), 0, w), 0, w)
+    np.testing.assert_allclose(three, model.correct(b, 0))  # three thirds = one full frame

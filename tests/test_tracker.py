@@ -142,16 +142,17 @@ def test_a_matched_track_gets_only_its_detection() -> None:
     before = tr.belief.copy()
     tracker.update([det(3.0, 0.0, label=4)], frame(4 / 15))
     hmm = tracker.params.hmm
-    expected = hmm.correct(before @ tracker.transition(1 / 15), 4)
+    w = min(1.0, tracker.params.frame_rate_hz / 15)
+    expected = hmm.correct(before @ tracker.transition(1 / 15), 4, w)
     np.testing.assert_allclose(tr.belief, expected, atol=1e-12)
-    with_background = hmm.correct(expected, 0)
+    with_background = hmm.correct(expected, 0, w)
     assert not np.allclose(tr.belief, with_background)
 
 
 def test_field_of_view_comes_from_the_intrinsics() -> None:
-    """A person 30 degrees to the left at 3 m: inside a 960 x 540 Kinect v2 image
+    """A person 35 degrees to the left at 3 m: inside a 960 x 540 Kinect v2 image
     (84 degrees wide), outside a 640 x 480 camera with fx 525 (63 degrees)."""
-    where = np.array([[3.0 * math.cos(math.radians(30)), 3.0 * math.sin(math.radians(30))]])
+    where = np.array([[3.0 * math.cos(math.radians(35)), 3.0 * math.sin(math.radians(35))]])
     vga = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
     assert FieldOfView(QHD, MOUNT, Pose2D()).contains(where)[0]
     assert not FieldOfView(vga, MOUNT, Pose2D()).contains(where)[0]

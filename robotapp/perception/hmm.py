@@ -14,6 +14,13 @@ included; the detector's confusion matrix) and the transition model
 T[x', x] = p(x_t = x | x_t-1 = x'). A track starts with b_1 = eta * prior * M[:, c_1].
 Without an observation (the track is out of view or hidden) only the transition
 applies: b_t = T^T b_t-1.
+
+Tempered observations: M is estimated from frames 1/f0 apart; at a higher frame
+rate consecutive observations of the same scene are strongly correlated (a person
+missed in one frame is likely missed in the next), so counting each as independent
+evidence would overstate it. :meth:`ClassModel.correct` takes a weight w in [0, 1]
+and uses the likelihood M[:, c]^w (w = dt f0: the same evidence per second whatever
+the rate; w = 1 is the paper's recursion).
 """
 
 from __future__ import annotations
@@ -70,9 +77,12 @@ class ClassModel:
         """T^T b: one time step without an observation."""
         return belief @ self.transition
 
-    def correct(self, predicted: np.ndarray, observed: int) -> np.ndarray:
-        """eta * M[:, c] * predicted."""
-        return _normalise(predicted * self.measurement[:, observed], predicted)
+    def correct(self, predicted: np.ndarray, observed: int, weight: float = 1.0) -> np.ndarray:
+        """eta * M[:, c]^w * predicted (w = ``weight``; module docstring)."""
+        likelihood = self.measurement[:, observed]
+        if weight != 1.0:
+            likelihood = likelihood ** max(0.0, min(1.0, weight))
+        return _normalise(predicted * likelihood, predicted)
 
     def step(self, belief: np.ndarray, observed: int | None) -> np.ndarray:
         """One frame: predict, then correct with ``observed`` (None: predict only)."""

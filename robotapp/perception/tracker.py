@@ -17,8 +17,10 @@ Per frame t with stamp s_t (dt = s_t - s_t-1, 0 on the first frame):
    detection's class c_j. An unmatched track keeps its prediction; its HMM gets the
    observation "background" if it is in the field of view
    (:class:`~robotapp.perception.field_of_view.FieldOfView`, from the frame's
-   intrinsics, mount and odometry) and not hidden, and the transition only if it is
-   outside the view or hidden behind something nearer in the depth image
+   intrinsics, mount and odometry: the whole body between the image's edges) and not
+   hidden, and the transition only if it is outside the view (or cut by its edge:
+   the detector cannot be expected to fire) or hidden behind something nearer in
+   the depth image
    (``is_occluded``: most depth samples inside its expected box are nearer than it
    by ``occlusion_margin_m``; a person behind another is not evidence of
    background, the same reasoning as for leaving the view).
@@ -32,12 +34,15 @@ Per frame t with stamp s_t (dt = s_t - s_t-1, 0 on the first frame):
 Tracks are reported from ``report_min_age`` frames of age on. The HMM transition
 T of the parameter file holds per frame at its ``frame_rate_hz`` f0; for a frame
 interval dt it is rescaled to first order, T(dt) = I + k (T - I) with k = dt f0
-(capped so that the diagonal stays >= 0), so a different camera rate does not change
-how fast beliefs drift.
+(capped so that the diagonal stays >= 0), and each observation's likelihood is
+tempered to M[:, c]^w with w = min(1, dt f0) (:mod:`robotapp.perception.hmm`), so a
+faster camera neither drifts beliefs faster nor counts correlated frames as
+independent evidence.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Sequence
@@ -247,10 +252,11 @@ class Tracker:
         matched_dets = {j for _, j in pairs}
         hmm = self.params.hmm
         t_dt = self.transition(dt)
+        w = min(1.0, dt * self.params.frame_rate_hz)  # evidence per frame (hmm.py: tempered)
         for i, j in pairs:
             tr, det = self.tracks[i], dets[j]
             tr.kf.update(z[j].reshape(2, 1), R=r[j])
-            tr.belief = hmm.correct(tr.belief @ t_dt, det.label)
+            tr.belief = hmm.correct(tr.belief @ t_dt, det.label, w)
             tr.matched, tr.since_match, tr.occluded, tr.in_fov = True, 0, False, True
             tr.last_label, tr.last_score = det.label, det.score
             tr.offsets = _offsets(det.box, det_px[j])
@@ -258,17 +264,19 @@ class Tracker:
             u, v, zc = projector.pixels(np.array([tr.position for tr in self.tracks]))
             for k, tr in enumerate(self.tracks):
                 tr.box = _moved_box(tr.offsets, u[k], v[k], zc[k])
-            inside = self._fov(frame).contains_pixels(u, zc)
+            fov = self._fov(frame)
+            whole = fov.contains_pixels(u, zc)  # the whole body in view: detectable
+            centre = dataclasses.replace(fov, body_half_width_m=0.0).contains_pixels(u, zc)
             for k, tr in enumerate(self.tracks):
                 if k in matched_tracks:
                     continue
                 tr.matched = False
                 tr.since_match += 1
-                tr.in_fov = bool(inside[k])
-                tr.occluded = tr.in_fov and self._hidden(tr.box, float(zc[k]), frame.depth)
+                tr.in_fov = bool(centre[k])
+                tr.occluded = bool(whole[k]) and self._hidden(tr.box, float(zc[k]), frame.depth)
                 predicted = tr.belief @ t_dt
-                observable = tr.in_fov and not tr.occluded
-                tr.belief = hmm.correct(predicted, 0) if observable else predicted
+                observable = bool(whole[k]) and not tr.occluded
+                tr.belief = hmm.correct(predicted, 0, w) if observable else predicted
         self.tracks = [tr for tr in self.tracks if not self._dead(tr)]
         for j, det in enumerate(dets):
             if j in matched_dets:

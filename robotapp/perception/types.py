@@ -34,8 +34,9 @@ class TrackedPerson:
     age_frames = frames since the track started (1 on its first frame);
     frames_since_match = frames since a detection last updated it (0: this frame);
     is_matched = a detection updated it this frame; in_fov = the person's floor
-    position is inside the camera's field of view this frame; is_occluded = in the
-    field of view, not matched, and something nearer hides it in the depth image.
+    position is inside the camera's field of view this frame (the body may be cut
+    by the image's edge); is_occluded = wholly in view, not matched, and something
+    nearer hides it in the depth image.
     box = the image box (x1, y1, x2, y2) in depth-image pixels where the person is
     expected (the last detection's box moved to the track's position), or None;
     last_label / last_score = class index and score of the last matched detection.
