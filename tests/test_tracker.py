@@ -274,3 +274,11 @@ def test_transition_is_rescaled_to_the_frame_interval() -> None:
     np.testing.assert_allclose(half - np.eye(6), 0.5 * (t0 - np.eye(6)), atol=1e-15)
     np.testing.assert_allclose(tracker.transition(0.0), np.eye(6))
     assert np.all(tracker.transition(1e6) >= 0)
+
+
+def test_time_going_backwards_starts_over() -> None:
+    tracker = Tracker()
+    run(tracker, [[det(3.0, 0.0)]] * 3, t0=10.0)
+    assert [tr.track_id for tr in tracker.tracks] == [1]
+    assert tracker.update([det(3.0, 0.0)], frame(0.0)) == ()  # a new track, not yet reported
+    assert [tr.track_id for tr in tracker.tracks] == [2]

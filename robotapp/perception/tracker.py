@@ -31,7 +31,8 @@ Per frame t with stamp s_t (dt = s_t - s_t-1, 0 on the first frame):
    P = diag(R_j, sigma_v^2 I), b_1 = eta * prior * M[:, c_j]. No minimum speed: people
    who stand still are tracked like anyone else.
 
-Tracks are reported from ``report_min_age`` frames of age on. The HMM transition
+Tracks are reported from ``report_min_age`` frames of age on. A frame stamped
+before the previous one (a replay that starts over) resets the tracker. The HMM transition
 T of the parameter file holds per frame at its ``frame_rate_hz`` f0; for a frame
 interval dt it is rescaled to first order, T(dt) = I + k (T - I) with k = dt f0
 (capped so that the diagonal stays >= 0), and each observation's likelihood is
@@ -230,7 +231,14 @@ class Tracker:
     ) -> tuple[TrackedPerson, ...]:
         """Track the frame's detections (module docstring); returns the reported tracks."""
         cfg = self.config
-        dt = 0.0 if self._stamp is None else max(0.0, frame.stamp - self._stamp)
+        if self._stamp is not None and frame.stamp < self._stamp:
+            log.info(
+                "frame stamp %.3f s is before the last one (%.3f s): tracks reset",
+                frame.stamp,
+                self._stamp,
+            )
+            self.reset()
+        dt = 0.0 if self._stamp is None else frame.stamp - self._stamp
         self._stamp = frame.stamp
         if dt > 0:
             f = np.eye(4)
