@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import inspect
 import logging
 import signal
 import threading
@@ -312,6 +313,8 @@ class App:
                 decision = self.behavior.update(
                     estimate, self.governor.last_state, self.clock.now()
                 )
+                if inspect.isawaitable(decision):
+                    decision = await decision
             except Exception:
                 failures += 1
                 if failures <= 3 or failures % 100 == 0:
@@ -319,6 +322,8 @@ class App:
                 continue
             if decision.velocity is not None:
                 self.governor.request(decision.velocity)
+            for kind, fields in decision.events:
+                self.events.emit(kind, **fields)
             for text in decision.say:
                 self.say(text)
             if decision.state != self.behavior_state:
