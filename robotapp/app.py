@@ -20,6 +20,7 @@ import dataclasses
 import inspect
 import logging
 import signal
+import sys
 import threading
 import time
 from collections.abc import Awaitable
@@ -96,7 +97,11 @@ class App:
         self.config = config
         self.clock = clock or make_clock(config)
         self.notifier = notifier or Notifier()
-        self.events = EventLog(config.logging.event_log or None, self.clock)
+        self.events = EventLog(
+            config.logging.event_log or None,
+            self.clock,
+            echo=sys.stdout if config.logging.echo_events else None,
+        )
         if config.camera.kind == "sim" and camera is None and base is None:
             camera, base = factory.make_sim_world(
                 config.camera.options, config.base.options, self.clock

@@ -74,6 +74,15 @@ def _parser() -> argparse.ArgumentParser:
     simulate.add_argument(
         "--realtime", action="store_true", help="run on the real clock instead of virtual time"
     )
+    simulate.add_argument(
+        "--events",
+        default=None,
+        metavar="OUT.jsonl",
+        help="write the app's events here (JSON lines; same as --set logging.event_log=...)",
+    )
+    simulate.add_argument(
+        "--quiet", action="store_true", help="do not print each event as a readable line"
+    )
 
     synth = sub.add_parser("synth", help="render a scenario open loop into a recording")
     synth.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
@@ -631,6 +640,10 @@ def _simulate(args: argparse.Namespace) -> int:
     overrides = [f"camera.scenario={scenario}", *args.overrides]
     if args.realtime:
         overrides.append("service.clock=monotonic")
+    if args.events:
+        overrides.append(f"logging.event_log={Path(args.events).resolve()}")
+    if not args.quiet:
+        overrides.append("logging.echo_events=true")
     config = _load(config_path, overrides)
     if config is None:
         return EXIT_USAGE

@@ -82,6 +82,9 @@ class LoggingConfig:
     event_log: str = option(
         "", "JSON-lines file receiving the app's decisions (empty = none)", path="out"
     )
+    echo_events: bool = option(
+        False, "also print each event as a readable line on stdout (robotapp simulate does)"
+    )
 
 
 @dataclass(frozen=True)

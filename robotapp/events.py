@@ -1,12 +1,16 @@
 """The JSON-lines event log: decisions the app takes, one object per line.
 
-Each line is ``{"t": clock time, "event": kind, ...fields}``, written and flushed
-at once so a crash loses nothing already decided. ``EventLog(None)`` records
-nothing (the events still reach the normal log through their callers).
+Each line is ``{"t": seconds since the log was opened, "event": kind, ...fields}``
+on the app's clock (virtual time in ``robotapp simulate``), written and flushed at
+once so a crash loses nothing already decided. The first line of each run is a
+``start`` event with the wall-clock time (``wall``, ISO 8601 UTC) so that ``t`` can
+be placed in the day. ``EventLog(None)`` records nothing (the events still reach
+the normal log through their callers).
 """
 
 from __future__ import annotations
 
+import datetime
 import json
 import logging
 import time
@@ -19,21 +23,33 @@ log = logging.getLogger("robotapp.events")
 class EventLog:
     """Appends events to a JSON-lines file."""
 
-    def __init__(self, path: str | Path | None, clock: Any = None) -> None:
+    def __init__(
+        self, path: str | Path | None, clock: Any = None, echo: IO[str] | None = None
+    ) -> None:
         self.path = Path(path) if path else None
         self.clock = clock
+        self.echo = echo
         self._file: IO[str] | None = None
         self.count = 0
+        self.start = self._now()
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = self.path.open("a", buffering=1, encoding="utf-8")
+            wall = datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds")
+            self.emit("start", wall=wall)
+
+    def _now(self) -> float:
+        return self.clock.now() if self.clock is not None else time.monotonic()
 
     def emit(self, event: str, **fields: Any) -> None:
         self.count += 1
+        t = self._now() - self.start
+        if self.echo is not None:
+            self.echo.write(readable(t, event, fields) + "\n")
+            self.echo.flush()
         if self._file is None:
             return
-        stamp = self.clock.now() if self.clock is not None else time.monotonic()
-        record = {"t": round(stamp, 6), "event": event, **fields}
+        record = {"t": round(t, 6), "event": event, **fields}
         try:
             self._file.write(json.dumps(record, default=str) + "\n")
         except (OSError, ValueError) as exc:
@@ -43,3 +59,22 @@ class EventLog:
         if self._file is not None:
             self._file.close()
             self._file = None
+
+
+def readable(t: float, event: str, fields: dict[str, Any]) -> str:
+    """One event as a line for people: ``  12.4 s  decision  track 3 walker 0.97 -> ...``."""
+    f = fields
+    if event == "state":
+        text = f"{f.get('from')} -> {f.get('to')}"
+    elif event == "say":
+        text = f'"{f.get("text")}"'
+    elif event == "candidate":
+        text = f"track {f.get('track_id')}: {f.get('class')} ({f.get('probability', 0):.2f})"
+    elif event == "decision":
+        text = (
+            f"track {f.get('track_id')}: {f.get('class')} ({f.get('probability', 0):.2f}) "
+            f"after {f.get('waited_s', 0):.1f} s -> {f.get('goal')} at {f.get('speed_mps')} m/s"
+        )
+    else:
+        text = " ".join(f"{k}={v}" for k, v in f.items())
+    return f"{t:8.1f} s  {event:<10} {text}".rstrip()
