@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from behaviors.navigation import NavigationConfig
 from behaviors.registry import BEHAVIORS
 from drivers import factory
 from drivers.options import option
@@ -35,11 +36,6 @@ from robotapp.perception.tracker import TrackerConfig
 
 class ConfigError(ValueError):
     """A configuration problem; the message says what, where, and what is allowed."""
-
-
-@dataclass
-class NavigationConfig:
-    """``[navigation]``: no options yet; goal poses arrive with the guidance behaviour."""
 
 
 @dataclass
@@ -276,7 +272,15 @@ def _build(
     for name, f in fields.items():
         if name not in kwargs and f.metadata.get("path") and f.default not in ("", None):
             kwargs[name], _ = _check_value(f.default, hints[name], dict(f.metadata), base_dir)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # the dataclass's own checks (__post_init__), across options
+        # its message starts with the option's name where it is about one: say where it
+        # came from
+        message = str(exc)
+        key = message.split(" ", 1)[0]
+        where = values[key][1] if key in values else str(source)
+        raise ConfigError(f"{where}: [{section}] {message}{label}") from None
 
 
 def _section(

@@ -11,10 +11,12 @@ and HMM per person, :mod:`robotapp.perception.tracker`) -> tracked people.
 :meth:`ProposalPipeline.run` returns the first half (no state) with per-stage
 timings; :meth:`ProposalPipeline.process` is the :class:`PerceptionPipeline`
 interface for the app's worker: :meth:`run`, then the tracker (stage
-``tracking``), a :class:`PeopleEstimate` with the frame's detections and the
-tracked ``people``. Bad input never raises out of :meth:`process`: a frame with no
-valid pixels, NaNs, no floor in view or another resolution gives an estimate with
-no (or correct) detections and the reason in ``notes``.
+``tracking``), a :class:`PeopleEstimate` with the frame's detections, the tracked
+``people`` and the driving corridor's clearance (the nearest non-ground point ahead of
+the base, :mod:`robotapp.perception.clearance`). Bad input never raises out of
+:meth:`process`: a frame with no valid pixels, NaNs, no floor in view or another
+resolution gives an estimate with no (or correct) detections and the reason in
+``notes``.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 from drivers.options import option
 from drivers.types import DepthFrame
+from robotapp.perception.clearance import corridor_clearance
 from robotapp.perception.clustering import ClusterConfig, cluster
 from robotapp.perception.detection_types import Detection, RoiSet, Segment, StageTimes
 from robotapp.perception.detector import Detector, DetectorConfig, resize_nearest
@@ -42,6 +45,16 @@ from robotapp.perception.ground import GroundConfig, GroundResult, remove_ground
 from robotapp.perception.templates import TemplateConfig, dsw_rois, local_templates
 from robotapp.perception.tracker import Tracker, TrackerConfig
 from robotapp.perception.types import PeopleEstimate
+
+#: Heights of the clearance's corridor (m above the floor, base frame). Lower points are
+#: floor or what the base rolls over: CLEARANCE_MIN_HEIGHT_M for the non-ground points
+#: (ground removal has taken the floor band already), CLEARANCE_MIN_HEIGHT_NO_GROUND_M for
+#: the DSW baseline, which removes no ground (above the floor's depth noise at 3 m).
+#: Points more than CLEARANCE_ABOVE_CAMERA_M above the camera (the robot's highest part)
+#: pass over the robot.
+CLEARANCE_MIN_HEIGHT_M = 0.05
+CLEARANCE_MIN_HEIGHT_NO_GROUND_M = 0.10
+CLEARANCE_ABOVE_CAMERA_M = 0.10
 
 
 @dataclass
@@ -67,6 +80,19 @@ class ProposalPipelineConfig:
     clustering: str = option(
         "grid", "'grid' (floor-grid connected components) or 'dbscan'", choices=("grid", "dbscan")
     )
+    corridor_half_width_m: float = option(
+        0.35,
+        "half width of the driving corridor whose clearance is reported (the Robotino's "
+        "radius plus a margin)",
+        min=0.05,
+        max=2.0,
+    )
+    corridor_max_range_m: float = option(
+        3.0,
+        "farthest obstacle the clearance reports (farther: none seen)",
+        min=0.3,
+        max=10.0,
+    )
 
 
 @dataclass
@@ -79,6 +105,8 @@ class PipelineResult:
     ground: GroundResult | None
     times: StageTimes
     notes: list[str] = field(default_factory=list)
+    #: free distance ahead of the base in the driving corridor (m), None: nothing seen
+    clearance_m: float | None = None
 
 
 class ProposalPipeline:
@@ -110,6 +138,9 @@ class ProposalPipeline:
         self.template_config = TemplateConfig(
             positions=config.positions, stride_px=float(config.stride_px)
         )
+        #: the clearance of the frame last through :meth:`proposals` (:meth:`run` puts it
+        #: in its result); one worker thread calls the pipeline
+        self.last_clearance_m: float | None = None
 
     # -- the PerceptionPipeline interface ---------------------------------------------------
     def process(self, frame: DepthFrame) -> PeopleEstimate:
@@ -125,18 +156,25 @@ class ProposalPipeline:
             detections=tuple(result.detections),
             stage_ms=dict(result.times.ms),
             notes=tuple(result.notes),
+            clearance_m=result.clearance_m,
         )
 
     # -- the stages ---------------------------------------------------------------------------
     def proposals(
         self, frame: DepthFrame, times: StageTimes, notes: list[str]
     ) -> tuple[list[Segment], RoiSet, GroundResult | None]:
-        """Segments and their ROIs (or the DSW ROIs) of one frame."""
+        """Segments and their ROIs (or the DSW ROIs) of one frame; sets
+        :attr:`last_clearance_m` (from the non-ground points, or for the DSW baseline from
+        all points above :data:`CLEARANCE_MIN_HEIGHT_NO_GROUND_M`)."""
+        self.last_clearance_m = None
         tick = perf_counter()
         depth = np.where(np.isfinite(frame.depth), frame.depth, 0.0).astype(np.float32)
         points, pixels = backproject(depth, frame.intrinsics, self.config.point_step)
         times.ms["backproject"] = _ms(tick)
         if self.config.rois == "dsw":
+            tick = perf_counter()
+            self.last_clearance_m = self.clearance(points, frame, CLEARANCE_MIN_HEIGHT_NO_GROUND_M)
+            times.ms["clearance"] = _ms(tick)
             tick = perf_counter()
             rois = dsw_rois(frame.intrinsics, frame.mount, self.template_config)
             times.ms["templates"] = _ms(tick)
@@ -155,12 +193,45 @@ class ProposalPipeline:
             notes.append(f"ground: {ground.reason}")
         tick = perf_counter()
         keep = ground.keep_mask
-        segments = cluster(points[keep], pixels[keep], frame.mount, self.cluster_config)
+        above = points[keep]
+        segments = cluster(above, pixels[keep], frame.mount, self.cluster_config)
         times.ms["clustering"] = _ms(tick)
+        tick = perf_counter()
+        self.last_clearance_m = self.clearance(above, frame, CLEARANCE_MIN_HEIGHT_M)
+        times.ms["clearance"] = _ms(tick)
         tick = perf_counter()
         rois = local_templates(segments, frame.intrinsics, frame.mount, self.template_config)
         times.ms["templates"] = _ms(tick)
         return segments, rois, ground
+
+    def clearance(
+        self, points_optical: np.ndarray, frame: DepthFrame, min_height_m: float
+    ) -> float | None:
+        """:func:`corridor_clearance` of optical-frame points, moved into the base frame
+        (p_base = R_bo p_opt + t_bo), between ``min_height_m`` and the camera's height plus
+        :data:`CLEARANCE_ABOVE_CAMERA_M`, in the configured corridor.
+
+        Only the points with 0 < x_base <= range and |y_base| <= half width (the first two
+        rows of the transform, two matrix-vector products) are moved: the tests the
+        corridor makes, done first because they are cheap and leave a fraction of the
+        points (a qHD frame at point_step 2: 0.1-0.4 ms instead of 0.3-0.55 ms)."""
+        if len(points_optical) == 0:
+            return None
+        r_bo, t_bo = optical_to_base_matrix(frame.mount)
+        max_range = self.config.corridor_max_range_m
+        half_width = self.config.corridor_half_width_m
+        dtype = points_optical.dtype
+        ahead = points_optical @ r_bo[0].astype(dtype) + dtype.type(t_bo[0])
+        side = points_optical @ r_bo[1].astype(dtype) + dtype.type(t_bo[1])
+        near = (ahead > 0.0) & (ahead <= max_range) & (np.abs(side) <= half_width)
+        candidates = points_optical.take(np.flatnonzero(near), axis=0)
+        return corridor_clearance(
+            transform(candidates, r_bo, t_bo),
+            half_width,
+            min_height_m,
+            frame.mount.z + CLEARANCE_ABOVE_CAMERA_M,
+            max_range,
+        )
 
     def encode(self, frame: DepthFrame) -> tuple[np.ndarray, tuple[int, int] | None]:
         """The colour-encoded depth image the detector scores, as the model's metadata
@@ -189,7 +260,9 @@ class ProposalPipeline:
                 image, rois, segments, _to_world(frame), frame.intrinsics, source_size=source
             )
             times.ms["detector"] = _ms(tick)
-        return PipelineResult(detections, segments, rois, ground, times, notes)
+        return PipelineResult(
+            detections, segments, rois, ground, times, notes, clearance_m=self.last_clearance_m
+        )
 
 
 def _to_world(frame: DepthFrame) -> Callable[[np.ndarray], np.ndarray]:

@@ -76,7 +76,13 @@ class TrackedPerson:
 @dataclass(frozen=True)
 class PeopleEstimate:
     """Perception's output for one frame: the frame's seq, stamp and odometry pose, the
-    people believed present (tracks), and this frame's detections and stage timings."""
+    people believed present (tracks), and this frame's detections and stage timings.
+
+    ``clearance_m``: the free distance ahead of the base in its driving corridor (m, from
+    the base's centre to the nearest non-ground point straight ahead within the robot's
+    width and height, :mod:`robotapp.perception.clearance`); None when nothing is seen
+    within the corridor's range, or the pipeline does not measure it (passthrough).
+    """
 
     seq: int
     stamp: float
@@ -85,6 +91,7 @@ class PeopleEstimate:
     detections: tuple[Any, ...] = ()  # this frame's Detection objects (detection_types.py)
     stage_ms: dict[str, float] = field(default_factory=dict)  # milliseconds per stage
     notes: tuple[str, ...] = ()  # why a stage had nothing to work with
+    clearance_m: float | None = None  # free distance ahead (m), None: nothing seen
 
 
 class PerceptionPipeline(Protocol):
