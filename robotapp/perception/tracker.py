@@ -89,7 +89,10 @@ class TrackerConfig:
         0.5, "no new track within this distance of an existing one", min=0.0
     )
     delete_sigma_m: float = option(
-        3.0, "delete a track when both position standard deviations exceed this", min=0.01
+        1.0,
+        "delete a track when both position standard deviations exceed this (the authors: "
+        "3 m; at the 1 m Euclidean gate a vaguer track cannot be re-associated reliably)",
+        min=0.01,
     )
     delete_background: float = option(
         0.8, "delete a track when p(background) exceeds this", min=0.0, max=1.0
