@@ -76,7 +76,13 @@ def build_pipeline(config: AppConfig) -> PerceptionPipeline:
 
 
 def build_behavior(config: AppConfig) -> Behavior:
-    return BEHAVIORS[config.guidance.kind][1](config.guidance.options)
+    """The ``[guidance]`` behaviour; one that drives gets a Navigator of ``[navigation]``."""
+    cls = BEHAVIORS[config.guidance.kind][1]
+    if getattr(cls, "navigates", False):
+        from behaviors.navigation import Navigator
+
+        return cls(config.guidance.options, navigator=Navigator(config.navigation))
+    return cls(config.guidance.options)
 
 
 class App:
@@ -314,6 +320,9 @@ class App:
             estimate = self.latest_estimate
             if estimate is None:
                 continue
+            set_fault = getattr(self.behavior, "set_fault", None)
+            if set_fault is not None:  # the governor's view of the base driver
+                set_fault("base driver error" if self.governor.reason == "driver_error" else None)
             try:
                 decision = self.behavior.update(
                     estimate, self.governor.last_state, self.clock.now()

@@ -79,10 +79,21 @@ class ClassModel:
 
     def correct(self, predicted: np.ndarray, observed: int, weight: float = 1.0) -> np.ndarray:
         """eta * M[:, c]^w * predicted (w = ``weight``; module docstring)."""
-        likelihood = self.measurement[:, observed]
-        if weight != 1.0:
-            likelihood = likelihood ** max(0.0, min(1.0, weight))
-        return _normalise(predicted * likelihood, predicted)
+        return _normalise(predicted * self.tempered(weight)[:, observed], predicted)
+
+    def tempered(self, weight: float) -> np.ndarray:
+        """M^w elementwise (w clipped to [0, 1]), cached per w: the tracker asks for the
+        same w every frame."""
+        w = max(0.0, min(1.0, float(weight)))
+        if w == 1.0:
+            return self.measurement
+        cache = self.__dict__.setdefault("_tempered", {})
+        m = cache.get(w)
+        if m is None:
+            if len(cache) > 32:
+                cache.clear()
+            m = cache[w] = self.measurement**w
+        return m
 
     def step(self, belief: np.ndarray, observed: int | None) -> np.ndarray:
         """One frame: predict, then correct with ``observed`` (None: predict only)."""
@@ -102,7 +113,7 @@ class ClassModel:
 def _normalise(unnormalised: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     """eta * v; an observation impossible under every class (all zero) leaves the
     belief as it was (``fallback``) instead of dividing by zero."""
-    total = float(unnormalised.sum())
-    if total <= 0.0 or not np.isfinite(total):
-        return np.asarray(fallback, dtype=np.float64) / float(np.sum(fallback))
-    return unnormalised / total
+    total = unnormalised.sum()
+    if total > 0.0 and total < np.inf:
+        return unnormalised / total
+    return np.asarray(fallback, dtype=np.float64) / float(np.sum(fallback))

@@ -226,6 +226,7 @@ class Tracker:
         kf.P[2, 2] = kf.P[3, 3] = self.config.initial_speed_sigma_mps**2
         kf.H = _H.copy()
         kf.R = r
+        kf.inv = _inv2  # S is 2 x 2: the closed form, not numpy's general inverse
         return kf
 
     # -- one frame ----------------------------------------------------------------------------
@@ -262,19 +263,24 @@ class Tracker:
         matched_tracks = {i for i, _ in pairs}
         matched_dets = {j for _, j in pairs}
         hmm = self.params.hmm
-        t_dt = self.transition(dt)
-        w = min(1.0, dt * self.params.frame_rate_hz)  # evidence per frame (hmm.py: tempered)
+        # box offsets of every detection at once: (box - (u, v, u, v)) * Z
+        det_off = np.full((len(dets), 4), np.nan)
+        if dets:
+            ok = np.isfinite(det_px[:, 0]) & (det_px[:, 2] > 0)
+            boxes = np.array([d.box for d in dets], dtype=np.float64)
+            uv = det_px[:, [0, 1, 0, 1]]
+            det_off[ok] = (boxes[ok] - uv[ok]) * det_px[ok, 2:3]
+        observed = np.full(len(self.tracks), -1)  # HMM observation per track, -1 = none
         for i, j in pairs:
             tr, det = self.tracks[i], dets[j]
             tr.kf.update(z[j].reshape(2, 1), R=r[j])
-            tr.belief = hmm.correct(tr.belief @ t_dt, det.label, w)
+            observed[i] = det.label
             tr.matched, tr.since_match, tr.occluded, tr.in_fov = True, 0, False, True
             tr.last_label, tr.last_score = det.label, det.score
-            tr.offsets = _offsets(det.box, det_px[j])
+            tr.offsets = det_off[j] if np.isfinite(det_off[j, 0]) else None
         if self.tracks:  # where everyone is in the image now (one transform per frame)
             u, v, zc = projector.pixels(np.array([tr.position for tr in self.tracks]))
-            for k, tr in enumerate(self.tracks):
-                tr.box = _moved_box(tr.offsets, u[k], v[k], zc[k])
+            self._move_boxes(u, v, zc)
             fov = self._fov(frame)
             whole = fov.contains_pixels(u, zc)  # the whole body in view: detectable
             centre = dataclasses.replace(fov, body_half_width_m=0.0).contains_pixels(u, zc)
@@ -285,9 +291,9 @@ class Tracker:
                 tr.since_match += 1
                 tr.in_fov = bool(centre[k])
                 tr.occluded = bool(whole[k]) and self._hidden(tr.box, float(zc[k]), frame.depth)
-                predicted = tr.belief @ t_dt
-                observable = bool(whole[k]) and not tr.occluded
-                tr.belief = hmm.correct(predicted, 0, w) if observable else predicted
+                if whole[k] and not tr.occluded:
+                    observed[k] = 0  # in view, not hidden, not detected: "background"
+            self._hmm_step(observed, self.transition(dt), min(1.0, dt * self.params.frame_rate_hz))
         self.tracks = [tr for tr in self.tracks if not self._dead(tr)]
         for j, det in enumerate(dets):
             if j in matched_dets:
@@ -297,10 +303,36 @@ class Tracker:
                 if np.min(np.hypot(*(existing - z[j]).T)) < cfg.min_separation_m:
                     continue
             tr = Track(self._next_id, self._new_filter(z[j], r[j]), hmm.start(det.label), det)
-            tr.offsets = _offsets(det.box, det_px[j])
+            tr.offsets = det_off[j] if np.isfinite(det_off[j, 0]) else None
             self._next_id += 1
             self.tracks.append(tr)
         return tuple(self._report(tr) for tr in self.tracks if tr.age >= cfg.report_min_age)
+
+    def _hmm_step(self, observed: np.ndarray, t_dt: np.ndarray, w: float) -> None:
+        """Every track's HMM at once: b = eta * M^w[:, c] * (T(dt)^T b), or T(dt)^T b
+        where ``observed`` is -1 (the same as :meth:`ClassModel.step` per track)."""
+        beliefs = np.array([tr.belief for tr in self.tracks]) @ t_dt
+        seen = observed >= 0
+        post = beliefs.copy()
+        post[seen] *= self.params.hmm.tempered(w)[:, observed[seen]].T
+        totals = post.sum(axis=1)
+        bad = ~((totals > 0) & (totals < np.inf))  # impossible observation: keep prediction
+        post[bad], totals[bad] = beliefs[bad], beliefs[bad].sum(axis=1)
+        post /= totals[:, None]
+        for tr, b in zip(self.tracks, post, strict=True):
+            tr.belief = b
+
+    def _move_boxes(self, u: np.ndarray, v: np.ndarray, zc: np.ndarray) -> None:
+        """Each track's last box moved to its floor pixel (u, v) at depth Z:
+        (u, v, u, v) + offsets / Z (None without offsets or behind the camera)."""
+        offsets = np.array(
+            [tr.offsets if tr.offsets is not None else (np.nan,) * 4 for tr in self.tracks]
+        )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            boxes = np.column_stack([u, v, u, v]) + offsets / zc[:, None]
+        valid = np.all(np.isfinite(boxes), axis=1) & (zc > 0)
+        for tr, box, ok in zip(self.tracks, boxes.tolist(), valid, strict=True):
+            tr.box = tuple(box) if ok else None
 
     def _observation_covs(self, z: np.ndarray, frame: DepthFrame) -> np.ndarray:
         """(D, 2, 2): :meth:`observation_cov` of each detection, vectorised."""
@@ -392,20 +424,7 @@ class Tracker:
         )
 
 
-def _offsets(box: Sequence[float], floor_px: np.ndarray) -> np.ndarray | None:
-    """(box - (u, v, u, v)) * Z: the box relative to its floor point's pixel (u, v) at
-    depth Z, so that it can be moved to another floor point and rescaled by 1/Z."""
-    u, v, zc = floor_px
-    if not (math.isfinite(u) and zc > 0):
-        return None
-    return (np.asarray(box, float) - np.array([u, v, u, v])) * zc
-
-
-def _moved_box(
-    offsets: np.ndarray | None, u: float, v: float, zc: float
-) -> tuple[float, float, float, float] | None:
-    """The box of ``offsets`` at floor pixel (u, v), depth Z: (u, v, u, v) + offsets / Z."""
-    if offsets is None or not (math.isfinite(u) and zc > 0):
-        return None
-    b = np.array([u, v, u, v]) + offsets / zc
-    return (float(b[0]), float(b[1]), float(b[2]), float(b[3]))
+def _inv2(m: np.ndarray) -> np.ndarray:
+    """Inverse of a 2 x 2 matrix, [[d, -b], [-c, a]] / (ad - bc) (for filterpy's ``inv``)."""
+    a, b, c, d = m[0, 0], m[0, 1], m[1, 0], m[1, 1]
+    return np.array([[d, -b], [-c, a]]) / (a * d - b * c)
