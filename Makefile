@@ -30,9 +30,12 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[dev,train]'
 	@touch $(STAMP)
 
+# The closed-loop guidance demo: two visitors (a walker user, then a pedestrian) in the simulated
+# world, in real time (110 s), each event printed as a line; it ends by itself.
 demo: setup
-	$(BIN)/robotapp run --config config/dry-run.toml
-	$(BIN)/robotapp simulate config/scenarios/two_visitors.toml
+	$(BIN)/robotapp simulate config/scenarios/guidance/two_visitors.toml --realtime \
+	    --events runs/demo-events.jsonl --set logging.level=warning
+	@echo "events: runs/demo-events.jsonl"
 
 lint: setup
 	$(BIN)/ruff check .

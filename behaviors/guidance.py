@@ -495,6 +495,8 @@ class GuidanceBehavior:
     or one reported with :meth:`set_fault` until it is cleared with ``set_fault(None)``.
     """
 
+    navigates = True  # takes a Navigator of [navigation] (robotapp.app.build_behavior)
+
     def __init__(self, config: GuidanceConfig, navigator: NavigatorLike | None = None) -> None:
         self.config = config
         self._navigator = navigator

@@ -36,7 +36,7 @@ from drivers.errors import DriverError
 from drivers.speaker import Speaker
 from drivers.types import DepthFrame, depth_problem
 from robotapp.config import AppConfig
-from robotapp.events import EventLog
+from robotapp.events import EventLog, wall_clock
 from robotapp.governor import MotionGovernor
 from robotapp.mailbox import LatestMailbox
 from robotapp.perception.registry import PIPELINES
@@ -185,7 +185,7 @@ class App:
         watched = [*tasks, self.governor._task]
         self.notifier.ready()
         self.notifier.status(self.status_line())
-        self.events.emit("started", config=str(self.config.source))
+        self.events.emit("started", config=str(self.config.source), wall=wall_clock())
         log.info(
             "running: camera %s, base %s, speech %s, perception %s, guidance %s",
             self.config.camera.kind,

@@ -2,9 +2,9 @@
 
 Each line is ``{"t": seconds since the log was opened, "event": kind, ...fields}``
 on the app's clock (virtual time in ``robotapp simulate``), written and flushed at
-once so a crash loses nothing already decided. The first line of each run is a
-``start`` event with the wall-clock time (``wall``, ISO 8601 UTC) so that ``t`` can
-be placed in the day. ``EventLog(None)`` records nothing (the events still reach
+once so a crash loses nothing already decided. The app's first event of a run,
+``started``, carries the wall-clock time (``wall``, ISO 8601 UTC, :func:`wall_clock`)
+so that ``t`` can be placed in the day. ``EventLog(None)`` records nothing (the events still reach
 the normal log through their callers).
 """
 
@@ -35,8 +35,6 @@ class EventLog:
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._file = self.path.open("a", buffering=1, encoding="utf-8")
-            wall = datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds")
-            self.emit("start", wall=wall)
 
     def _now(self) -> float:
         return self.clock.now() if self.clock is not None else time.monotonic()
@@ -59,6 +57,11 @@ class EventLog:
         if self._file is not None:
             self._file.close()
             self._file = None
+
+
+def wall_clock() -> str:
+    """Now in UTC, ISO 8601 with milliseconds (for the ``started`` event)."""
+    return datetime.datetime.now(datetime.UTC).isoformat(timespec="milliseconds")
 
 
 def readable(t: float, event: str, fields: dict[str, Any]) -> str:
