@@ -69,7 +69,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from drivers.types import CameraMount, DepthFrame, Pose2D
-from robotapp.evaluation.run import _difficult
+from robotapp.evaluation.run import _difficult, depth_frame_of
 from robotapp.perception.detection_types import StageTimes
 from robotapp.perception.detector import box_iou, decide, place
 from robotapp.perception.hmm import ClassModel
@@ -424,16 +424,9 @@ def gather(
             if k - 1 not in chosen:
                 continue
             frame = dataset[index]
-            try:
-                depth = frame.load_depth()
-            except ValueError as exc:  # RecordingError / DatasetError: name the file, go on
-                log.warning("frame %s skipped: %s", frame.name, exc)
-                out.skipped.append(f"{description}: {frame.name}: {exc}")
+            depth_frame = depth_frame_of(frame, out.frames, mount, description, out.skipped)
+            if depth_frame is None:
                 continue
-            stamp = float(frame.stamp or 0.0)
-            depth_frame = DepthFrame(
-                out.frames, stamp, depth, frame.intrinsics, mount, frame.odom or Pose2D(), stamp
-            )
             gather_frame(
                 pipeline,
                 depth_frame,

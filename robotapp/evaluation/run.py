@@ -108,6 +108,23 @@ def _difficult(box: tuple[float, float, float, float], fraction: float | None) -
     return too_small or hidden
 
 
+def depth_frame_of(
+    frame: Any, seq: int, mount: CameraMount, description: str, skipped: list[str]
+) -> DepthFrame | None:
+    """The :class:`DepthFrame` of one dataset frame (sequence number ``seq``), or None
+    when its depth cannot be read: then the file is named in the log and in
+    ``skipped`` (a RecordingError / DatasetError is a ValueError) and the run goes on."""
+    try:
+        depth = frame.load_depth()
+    except ValueError as exc:
+        log.warning("frame %s skipped: %s", frame.name, exc)
+        skipped.append(f"{description}: {frame.name}: {exc}")
+        return None
+    odom = frame.odom or Pose2D()
+    stamp = float(frame.stamp or 0.0)
+    return DepthFrame(seq, stamp, depth, frame.intrinsics, mount, odom, frame.stamp)
+
+
 def expand_input(path: Path) -> list[Path]:
     """A folder that is neither a recording nor a MobilityAids layout but holds
     recordings below it (a split of ``robotapp dataset synth --format recording``)
@@ -229,16 +246,9 @@ def collect(
             out.mot_sources += 1
         for index, frame in enumerate(dataset):
             k = out.frames
-            try:
-                depth = frame.load_depth()
-            except ValueError as exc:  # RecordingError / DatasetError: name the file, go on
-                log.warning("frame %s skipped: %s", frame.name, exc)
-                out.skipped.append(f"{description}: {frame.name}: {exc}")
+            depth_frame = depth_frame_of(frame, k, mount, description, out.skipped)
+            if depth_frame is None:
                 continue
-            odom = frame.odom or Pose2D()
-            depth_frame = DepthFrame(
-                k, float(frame.stamp or 0.0), depth, frame.intrinsics, mount, odom, frame.stamp
-            )
             for a in frame.annotations:
                 out.visible.append(
                     GtBox(
