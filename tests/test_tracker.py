@@ -282,3 +282,14 @@ def test_time_going_backwards_starts_over() -> None:
     assert [tr.track_id for tr in tracker.tracks] == [1]
     assert tracker.update([det(3.0, 0.0)], frame(0.0)) == ()  # a new track, not yet reported
     assert [tr.track_id for tr in tracker.tracks] == [2]
+
+
+def test_a_bad_parameter_file_is_a_configuration_error(tmp_path: Path) -> None:
+    bad = tmp_path / "params.toml"
+    bad.write_text("classes = 3\n")
+    with pytest.raises(ConfigError, match=r"params\.toml: 'classes' must be"):
+        config_from_dict({"tracking": {"params": str(bad)}}, tmp_path / "x.toml")
+    good = tmp_path / "good.toml"
+    generic_params().save(good)
+    config = config_from_dict({"tracking": {"params": str(good)}}, tmp_path / "x.toml")
+    assert Tracker(config.tracking).params.frame_rate_hz == generic_params().frame_rate_hz

@@ -125,6 +125,12 @@ class TrackerConfig:
         max=1.0,
     )
 
+    def __post_init__(self) -> None:
+        """A parameter file that cannot be used is a configuration error, found before
+        anything starts (:class:`ParamsError` names the file and the key)."""
+        if self.params:
+            TrackingParams.load(self.params)
+
 
 class Track:
     """One tracked person's filters and bookkeeping (internal to :class:`Tracker`)."""

@@ -83,7 +83,7 @@ class TrackingParams:
             return data[key]
 
         classes = need("classes")
-        if list(classes) != list(CLASSES):
+        if not isinstance(classes, list) or list(classes) != list(CLASSES):
             raise ParamsError(f"{where}: 'classes' must be {list(CLASSES)}, got {classes}")
         try:
             hmm = ClassModel(
