@@ -67,6 +67,7 @@ class VirtualClock:
         self._sleepers: list[tuple[float, int, asyncio.Future[None]]] = []
         self._order = 0
         self._busy: list[Callable[[], bool]] = []
+        self._horizons: list[Callable[[], float | None]] = []
         self.settle_yields = settle_yields
 
     def now(self) -> float:
@@ -81,6 +82,17 @@ class VirtualClock:
     def add_busy_check(self, check: Callable[[], bool]) -> None:
         """Hold virtual time while ``check()`` is true (work running outside the loop)."""
         self._busy.append(check)
+
+    def add_horizon(self, horizon: Callable[[], float | None]) -> None:
+        """Virtual time may not reach ``horizon()`` (when not None) until it moves on:
+        work outside the loop whose result is due at that virtual time (a frame being
+        perceived, delivered ``latency`` after its stamp) holds the clock only there,
+        so other work (the next frame's render) runs meanwhile."""
+        self._horizons.append(horizon)
+
+    def _limit(self) -> float:
+        limits = [h for h in (f() for f in self._horizons) if h is not None]
+        return min(limits) if limits else float("inf")
 
     async def _settle(self) -> None:
         while True:
@@ -101,6 +113,9 @@ class VirtualClock:
                 await asyncio.sleep(0.001)  # nothing scheduled on the clock: real wait
                 continue
             due = self._sleepers[0][0]
+            if due >= self._limit():  # a result is due first: wait for it in real time
+                await asyncio.sleep(0.0002)
+                continue
             self._t = max(self._t, due)
             while self._sleepers and self._sleepers[0][0] <= self._t:
                 _, _, future = heapq.heappop(self._sleepers)

@@ -140,6 +140,10 @@ class App:
         self._speech: asyncio.Queue[str] = asyncio.Queue(SPEECH_QUEUE_SIZE)
         self._camera_state = "starting"
         self._stopping = False
+        # virtual clock: a frame's estimate is handed on at its stamp + this (0: at once)
+        virtual = isinstance(self.clock, VirtualClock)
+        self._latency = config.service.virtual_latency_s if virtual else 0.0
+        self._deliveries: set[asyncio.Task[None]] = set()  # estimates not yet due
 
     # -- lifecycle --------------------------------------------------------------
     def request_stop(self, reason: str, exit_code: int = 0) -> None:
@@ -155,8 +159,12 @@ class App:
         self._loop = asyncio.get_running_loop()
         self._install_signal_handlers()
         advancer = None
-        if isinstance(self.clock, VirtualClock):  # time moves once perception is done too
-            self.clock.add_busy_check(lambda: self.mailbox.full or self.worker.busy)
+        if isinstance(self.clock, VirtualClock):
+            if self._latency > 0:  # perception takes virtual time: due `latency` after a frame
+                self.clock.add_busy_check(lambda: self.mailbox.full)
+                self.clock.add_horizon(self._perception_due)
+            else:  # time moves once perception is done too
+                self.clock.add_busy_check(lambda: self.mailbox.full or self.worker.busy)
             advancer = asyncio.create_task(self.clock.run(), name="virtual-clock")
         try:
             await self.base.open()
@@ -303,8 +311,26 @@ class App:
         loop = self._loop
         if loop is None or self._stopping:
             return
+        deliver = self._deliver_later if self._latency > 0 else self._on_estimate
         with contextlib.suppress(RuntimeError):  # the loop closed during shutdown
-            loop.call_soon_threadsafe(self._on_estimate, estimate)
+            loop.call_soon_threadsafe(deliver, estimate)
+
+    def _perception_due(self) -> float | None:
+        """The virtual time the frame being perceived is due at (``virtual_latency_s``)."""
+        stamp = self.worker.busy_stamp
+        return stamp + self._latency if self.worker.busy and stamp is not None else None
+
+    def _deliver_later(self, estimate: PeopleEstimate) -> None:
+        """Hand ``estimate`` on at exactly its stamp + ``virtual_latency_s`` of virtual time."""
+
+        async def deliver() -> None:
+            await self.clock.sleep(estimate.stamp + self._latency - self.clock.now())
+            if not self._stopping:
+                self._on_estimate(estimate)
+
+        task = asyncio.ensure_future(deliver())
+        self._deliveries.add(task)
+        task.add_done_callback(self._deliveries.discard)
 
     def _on_estimate(self, estimate: PeopleEstimate) -> None:
         self.latest_estimate = estimate

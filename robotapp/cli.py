@@ -424,7 +424,6 @@ def _evaluate(args: argparse.Namespace) -> int:
         tracker_config,
     )
     from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
-    from robotapp.perception.tracking_params import TrackingParams
     from robotapp.progress import Progress
 
     options = ProposalPipelineConfig(model="")
@@ -457,13 +456,11 @@ def _evaluate(args: argparse.Namespace) -> int:
         except OSError as exc:
             print(f"robotapp: error: --params {args.params}: {exc}", file=sys.stderr)
             return EXIT_USAGE
-    tracking = tracker_config(args.tracking_params, tracking_base)
-    if tracking.params:
-        try:
-            TrackingParams.load(tracking.params)
-        except ValueError as exc:  # ParamsError names the file and key
-            print(f"robotapp: error: tracking parameters: {exc}", file=sys.stderr)
-            return EXIT_USAGE
+    try:  # a TrackerConfig loads its parameter file when made
+        tracking = tracker_config(args.tracking_params, tracking_base)
+    except ValueError as exc:  # ParamsError names the file and key
+        print(f"robotapp: error: tracking parameters: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     cache = default_cache_dir()
     sources = []
     for name in args.inputs:

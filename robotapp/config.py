@@ -68,6 +68,14 @@ class ServiceConfig:
         "computation allows, same decisions every run)",
         choices=("monotonic", "virtual"),
     )
+    virtual_latency_s: float = option(
+        0.0,
+        "virtual clock only: a frame's perception result reaches the behaviour this long "
+        "after the frame's stamp (0 = perceiving takes no virtual time); more than one "
+        "frame period lets the next frame render while this one is perceived",
+        min=0.0,
+        max=1.0,
+    )
 
 
 @dataclass

@@ -52,6 +52,7 @@ class PerceptionWorker:
         self.stats = WorkerStats()
         self.heartbeat = time.monotonic()  # liveness is real time, as systemd's watchdog is
         self.busy = False  # a frame taken and not yet handed on (a virtual clock waits for it)
+        self.busy_stamp: float | None = None  # that frame's stamp
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="perception", daemon=True)
 
@@ -80,11 +81,13 @@ class PerceptionWorker:
                 if self.mailbox.closed:
                     break
                 continue
+            self.busy_stamp = frame.stamp
             self.busy = True
             try:
                 self._process(frame)
             finally:
                 self.busy = False
+                self.busy_stamp = None
 
     def _process(self, frame: DepthFrame) -> None:
         """Run the pipeline on one frame and hand the estimate on; failures are counted."""

@@ -69,3 +69,26 @@ async def test_runs_are_identical() -> None:
         return log
 
     assert await run() == await run()
+
+
+async def test_a_horizon_holds_time_only_at_the_result_due() -> None:
+    """Work due at virtual time 2.0 (a frame perceived with latency): sleepers before 2.0
+    go on while it runs; time does not reach 2.0 until it is done."""
+    clock = VirtualClock()
+    done = threading.Event()
+    clock.add_horizon(lambda: None if done.is_set() else 2.0)
+    advancer = asyncio.create_task(clock.run())
+    woke: list[float] = []
+
+    async def ticker() -> None:
+        for _ in range(4):
+            await clock.sleep(0.75)
+            woke.append(clock.now())
+
+    task = asyncio.create_task(ticker())
+    await asyncio.sleep(0.05)  # real time: the work is still running
+    assert woke == [0.75, 1.5]  # before the horizon: not held
+    done.set()
+    await task
+    advancer.cancel()
+    assert woke == [0.75, 1.5, 2.25, 3.0]

@@ -19,6 +19,7 @@ from robotapp.evaluation.run import (
 from robotapp.evaluation.types import GtBox, Hypothesis
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
 from robotapp.perception.tracker import TrackerConfig
+from robotapp.perception.tracking_params import generic_params
 from robotapp.perception.untrained_model import build_untrained_model
 from tests.helpers import SMALL_SENSOR, run_robotapp
 
@@ -253,10 +254,12 @@ def test_tracking_parameters_default_to_the_synthetic_file_where_it_exists(
     default = tmp_path / "synthetic.toml"
     monkeypatch.setattr(evaluation_run, "DEFAULT_TRACKING_PARAMS", default)
     assert tracker_config().params == ""  # not there: the generic defaults
-    default.write_text("")
+    mine, cfg = tmp_path / "mine.toml", tmp_path / "cfg.toml"
+    for path in (default, mine, cfg):  # a TrackerConfig checks its file when made
+        generic_params().save(path)
     assert tracker_config().params == str(default)
-    assert tracker_config("mine.toml").params == "mine.toml"
-    assert tracker_config(None, TrackerConfig(params="cfg.toml")).params == "cfg.toml"
+    assert tracker_config(str(mine)).params == str(mine)
+    assert tracker_config(None, TrackerConfig(params=str(cfg))).params == str(cfg)
     assert tracker_config(None, TrackerConfig(gate_chi2=9.21)).gate_chi2 == 9.21
 
 
