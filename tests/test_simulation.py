@@ -59,7 +59,9 @@ async def test_commands_move_the_camera_through_the_world(tmp_path: Path) -> Non
     assert len(world_truth) == 40
     xs = [frame.robot.x for frame in world_truth]
     assert xs[0] == 0.0 and xs[-1] > 0.5  # the robot drove
-    assert max(xs[-10:]) - min(xs[-10:]) < 1e-3  # and stopped after 2 s
+    # and stopped: 2 s of driving from the first estimate (70 ms of perception latency in
+    # sim.toml), then the governor's deceleration; still by the last half second
+    assert max(xs[-5:]) - min(xs[-5:]) < 1e-3
     person_z = [next(p for p in f.people if p.id == 7).camera[2] for f in world_truth]
     assert person_z[0] > person_z[-1] + 0.5  # the person is closer in the camera's eyes
     assert app.clock.now() >= 3.9 - 1e-9  # the last frame, 39 / 10 s of virtual time
