@@ -636,7 +636,8 @@ def test_now_is_the_only_time_source() -> None:
 
 
 async def test_a_whole_guidance_with_the_real_navigator() -> None:
-    navigation = pytest.importorskip("behaviors.navigation")
+    from behaviors import navigation
+
     nav = navigation.Navigator(navigation.NavigationConfig())
     run = Run(nav=nav)  # type: ignore[arg-type]
     for kind in ("walker", "pedestrian"):
