@@ -222,9 +222,9 @@ class App:
         zero_sent = await self.governor.shutdown(timeout=0.3)  # zero velocity first
         self.notifier.stopping()
         self.events.emit("stopping", reason=self.stop_reason, zero_sent=zero_sent)
-        for task in tasks:
+        for task in [*tasks, *self._deliveries]:  # estimates not yet due are dropped
             task.cancel()
-        await asyncio.wait(tasks, timeout=self._left(deadline, 0.4))
+        await asyncio.wait([*tasks, *self._deliveries], timeout=self._left(deadline, 0.4))
         self.mailbox.close()
         await self._bounded(self.camera.stop(), self._left(deadline, 0.3), "camera.stop")
         stopped = await asyncio.to_thread(self.worker.stop, self._left(deadline, 0.4))
