@@ -144,6 +144,15 @@ def _parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="MobilityAids ImageSets list to read (default: all images)",
     )
+    evaluate.add_argument(
+        "--min-score",
+        type=float,
+        default=None,
+        metavar="S",
+        help="lowest detection score ranked in the detector MAP (default 0.05, as "
+        "Fast R-CNN's test; the tracker and the framework figures use [perception] "
+        "score_threshold)",
+    )
     evaluate.add_argument("--json", required=True, metavar="OUT", help="result file (JSON)")
     evaluate.add_argument(
         "--report", default=None, metavar="DIR", help="report.md and PNG plots here"
@@ -417,10 +426,12 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     from robotapp.datasets.sample import default_cache_dir
     from robotapp.evaluation.run import (
+        DETECTOR_MIN_SCORE,
         collect,
         expand_input,
         open_source,
         score,
+        scoring_options,
         tracker_config,
     )
     from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
@@ -475,18 +486,26 @@ def _evaluate(args: argparse.Namespace) -> int:
         except ValueError as exc:  # RecordingError, DatasetError, ScenarioError
             print(f"robotapp: error: {exc}", file=sys.stderr)
             return EXIT_USAGE
-    pipeline = ProposalPipeline(options)
-    collected = collect(sources, pipeline, Progress("evaluate").update, tracking)
+    if args.min_score is not None and not 0.0 <= args.min_score <= 1.0:
+        print(
+            f"robotapp: error: --min-score must be in [0, 1], got {args.min_score}", file=sys.stderr
+        )
+        return EXIT_USAGE
+    min_score = DETECTOR_MIN_SCORE if args.min_score is None else args.min_score
+    run_options, operating = scoring_options(options, min_score)
+    pipeline = ProposalPipeline(run_options)
+    collected = collect(sources, pipeline, Progress("evaluate").update, tracking, operating)
     result = score(
         collected,
         options.model,
         pipeline.detector.meta.trained,
-        {**params, "perception": dataclasses.asdict(options)},
+        {**params, "perception": dataclasses.asdict(options), "detector_min_score": min_score},
     )
     Path(args.json).write_text(json.dumps(result, indent=2, default=str) + "\n")
     det, fw, mot = result["detector"], result["framework"], result["mot"]
     print(
-        f"{collected.frames} frames, {result['people']} people: detector MAP {det['map']}, "
+        f"{collected.frames} frames, {result['people']} people: detector MAP {det['map']} "
+        f"(at score >= {operating}: {det['map_at_threshold']}), "
         f"framework MAP raw {fw['raw']['map']} / KF {(fw['kf'] or {}).get('map')} / "
         f"KF+HMM {(fw['kf_hmm'] or {}).get('map')}, MOTA {(mot or {}).get('mota')} "
         f"(tracking parameters: {tracking.params or 'generic defaults'}); "

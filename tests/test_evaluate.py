@@ -279,3 +279,32 @@ def test_evaluate_refuses_bad_tracking_parameters(tmp_path: Path, model: Path) -
         str(tmp_path / "x.json"),
     )
     assert result.returncode == 2 and "bad.toml" in result.stderr
+
+
+def test_detector_map_ranks_every_score_and_the_tracker_sees_the_operating_point(
+    bundled_source,
+) -> None:
+    """A run at score >= 0.05 with operating threshold 0.9: the detector MAP ranks the
+    low scores too (never below the 0.9-truncated figure), and everything downstream -
+    tracker, framework, confusion - is exactly that of a run at 0.9."""
+    deployed = ProposalPipelineConfig(model=str(SHIPPED_MODEL))
+    low, operating = evaluation_run.scoring_options(deployed)
+    assert operating == 0.9 and low.score_threshold == 0.05
+    config = TrackerConfig()
+    at_09 = collect([bundled_source], ProposalPipeline(deployed), tracking=config)
+    ranked = collect(
+        [bundled_source], ProposalPipeline(low), tracking=config, operating_threshold=operating
+    )
+    assert len(ranked.hypotheses) > len(at_09.hypotheses)  # low scores kept for the AP
+    assert min(h.score for h in ranked.hypotheses) < 0.9
+    # the detections at the operating point are the same (filtering after NMS is exact);
+    # scores may differ in the last digits (open3d's RANSAC), so compare boxes and classes
+    key = [(h.frame, h.cls, tuple(round(v) for v in h.box)) for h in at_09.hypotheses]
+    assert [(h.frame, h.cls, tuple(round(v) for v in h.box)) for h in ranked.operating()] == key
+    a, b = score(at_09, "m", True, {}), score(ranked, "m", True, {})
+    assert b["detector"]["map_at_threshold"] == pytest.approx(a["detector"]["map"], abs=1e-6)
+    assert b["detector"]["map"] >= b["detector"]["map_at_threshold"]
+    assert b["detector"]["operating_threshold"] == 0.9
+    assert b["confusion"] == a["confusion"]
+    assert b["framework"]["raw"] == pytest.approx(a["framework"]["raw"])
+    assert b["mot"]["mota"] == pytest.approx(a["mot"]["mota"], abs=0.02)

@@ -15,10 +15,22 @@ Ground truth per frame (:class:`~robotapp.evaluation.types.GtBox`):
   distance is the framework MAP of the raw detections within each range, as in the
   paper (whose "all" equals its framework MAP).
 
+Detector MAP is the standard one (PASCAL VOC / Fast R-CNN): every detection the
+test-time decision makes, ranked by score, down to ``DETECTOR_MIN_SCORE`` (0.05, Fast
+R-CNN's test threshold; the vote gives at most one detection per segment, so this keeps
+one per segment). The deployed operating point (``[perception] score_threshold``,
+0.9 as the authors' code) truncates the precision-recall curve at its recall; the
+result reports that figure too (``detector.map_at_threshold``). Everything downstream
+of the detector - the tracker, the framework evaluation, the confusion matrix, MAP by
+distance - sees only the detections at the operating threshold, as on the robot:
+filtering after the decision is exact, since greedy NMS never lets a detection under
+the threshold suppress one above it.
+
 Hypothesis sets, each scored by the framework evaluation:
 
-- ``raw``: the pipeline's detections (``ProposalPipeline.run``: class = the segment's
-  vote, score = that class's probability, no track id);
+- ``raw``: the pipeline's detections at the operating threshold
+  (``ProposalPipeline.run``: class = the segment's vote, score = that class's
+  probability, no track id);
 - ``kf`` (the paper's "+KF"): per frame, every track the
   :class:`~robotapp.perception.tracker.Tracker` reports that has an expected image
   box: box = ``track.box``, class = ``CLASSES[track.last_label]`` and score =
@@ -70,6 +82,8 @@ from robotapp.perception.tracking_params import TrackingParams, generic_params
 from robotapp.perception.types import CLASSES, TrackedPerson
 
 DISTANCE_BINS = (3, 4, 5, 6, 7, 10)
+#: Lowest score a detection may have to count in the (standard) detector MAP.
+DETECTOR_MIN_SCORE = 0.05
 #: Hypothesis sets from the tracker (module docstring), as the result's framework keys.
 TRACK_SETS: tuple[str, ...] = ("kf", "kf_hmm")
 #: CLEAR MOT match radius on the floor, metres.
@@ -100,6 +114,21 @@ class Collected:
     mot_frames: list[MotFrame] = dataclasses.field(default_factory=list)
     mot_sources: int = 0  # sources that gave MOT frames
     tracking: dict[str, Any] | None = None  # the tracker's options and parameters used
+    #: the deployed score threshold: hypotheses below it count only in the detector MAP
+    operating_threshold: float = 0.0
+
+    def operating(self) -> list[Hypothesis]:
+        """The raw detections at the operating threshold (what the tracker was given)."""
+        return [h for h in self.hypotheses if h.score >= self.operating_threshold]
+
+
+def scoring_options(options: Any, min_score: float = DETECTOR_MIN_SCORE) -> tuple[Any, float]:
+    """(options to run the pipeline with, operating threshold) for an evaluation of the
+    ``[perception]`` ``options``: the same options with ``score_threshold`` lowered to
+    ``min_score`` (module docstring), and the deployed ``score_threshold``."""
+    operating = float(options.score_threshold)
+    run = dataclasses.replace(options, score_threshold=min(operating, float(min_score)))
+    return run, operating
 
 
 def _difficult(box: tuple[float, float, float, float], fraction: float | None) -> bool:
@@ -223,17 +252,21 @@ def collect(
     pipeline: Any,
     progress: Callable[[int, int], None] | None = None,
     tracking: TrackerConfig | None = None,
+    operating_threshold: float = 0.0,
 ) -> Collected:
     """Run ``pipeline`` on every frame of every source; gather ground truth, the raw
-    detections and, from a :class:`Tracker` fed those detections (``tracking``, default
-    :func:`tracker_config`; reset for each source), the ``kf`` / ``kf_hmm`` hypotheses
-    and the CLEAR MOT frames of the recordings (module docstring)."""
+    detections and, from a :class:`Tracker` fed those scoring at least
+    ``operating_threshold`` (``tracking``, default :func:`tracker_config`; reset for
+    each source), the ``kf`` / ``kf_hmm`` hypotheses and the CLEAR MOT frames of the
+    recordings (module docstring; :func:`scoring_options` gives a pipeline's options
+    and threshold for this)."""
     from robotapp.datasets.recording_dataset import RecordingDataset
 
     config = tracking if tracking is not None else tracker_config()
     params = _load_params(config)
     out = Collected(tracks={name: [] for name in TRACK_SETS})
     out.tracking = tracking_description(config, params)
+    out.operating_threshold = float(operating_threshold)
     gt_ids: dict[tuple[int, int], int] = {}  # (source, person id) -> MOT id
     hyp_ids: dict[tuple[int, int], int] = {}  # (source, track id) -> MOT id
     sources = list(sources)
@@ -292,7 +325,8 @@ def collect(
                         k, CLASSES[d.label], tuple(d.box), d.score, distance, None, world, True
                     )
                 )
-            tracks = tracker.update(detections, depth_frame)
+            operating = [d for d in detections if d.score >= operating_threshold]
+            tracks = tracker.update(operating, depth_frame)
             for name, hyps in track_hypotheses(k, tracks, depth_frame).items():
                 out.tracks[name].extend(hyps)
             if with_world:
@@ -352,8 +386,10 @@ def score(
     id_switches, false_positives, misses, matches, n_gt, frames}; None without world
     ground truth); ``params.tracking`` = the tracker's parameters (None: no tracker).
     """
+    operating = collected.operating()
     det = detection.mean_ap(collected.visible, collected.hypotheses, EVAL_CLASSES)
-    framework = detection.framework_eval(collected.amodal, collected.hypotheses, EVAL_CLASSES)
+    det_at = detection.mean_ap(collected.visible, operating, EVAL_CLASSES)
+    framework = detection.framework_eval(collected.amodal, operating, EVAL_CLASSES)
     tracked: dict[str, dict[str, float | None] | None] = {}
     for name in TRACK_SETS:
         hyps = collected.tracks.get(name)
@@ -369,10 +405,8 @@ def score(
     if collected.tracking is not None:
         params = {**params, "tracking": collected.tracking}
     # as the paper's distance figure (its "all" equals its framework MAP): framework MAP
-    bins = detection.by_distance(
-        collected.amodal, collected.hypotheses, DISTANCE_BINS, framework=True
-    )
-    confusion = detection.confusion_matrix(collected.visible, collected.hypotheses, EVAL_CLASSES)
+    bins = detection.by_distance(collected.amodal, operating, DISTANCE_BINS, framework=True)
+    confusion = detection.confusion_matrix(collected.visible, operating, EVAL_CLASSES)
     curves = {
         cls: {"precision": [float(v) for v in c.precision], "recall": [float(v) for v in c.recall]}
         for cls, c in det.curves.items()
@@ -382,6 +416,9 @@ def score(
             "map": _nan_to_none(float(det.map)),
             "ap": {cls: _nan_to_none(float(v)) for cls, v in det.ap.items()},
             "curves": curves,
+            "operating_threshold": collected.operating_threshold,
+            "map_at_threshold": _nan_to_none(float(det_at.map)),
+            "ap_at_threshold": {cls: _nan_to_none(float(v)) for cls, v in det_at.ap.items()},
         },
         "mot": mot,
         "framework": {

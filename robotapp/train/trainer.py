@@ -26,8 +26,9 @@ images (no SyncBatchNorm: with N images per rank it behaves as on one machine).
 Every ``val_every`` iterations (and at the end) rank 0 exports the model to ONNX and
 runs the whole inference pipeline (:class:`~robotapp.perception.pipeline.ProposalPipeline`:
 region proposals, ONNX Runtime, the paper's vote and NMS) on up to ``val_frames``
-validation frames, scored by :mod:`robotapp.evaluation` (VOC AP @ IoU 0.5): the same
-figure ``robotapp evaluate`` gives. The exported model of the best validation MAP is
+validation frames, scored by :mod:`robotapp.evaluation` (VOC AP @ IoU 0.5, every
+detection down to score 0.05 ranked; ``map_at_threshold`` at the deployed 0.9): the
+same figures ``robotapp evaluate`` gives. The exported model of the best validation MAP is
 ``--out`` (the last one when there is no validation data).
 
 Checkpoints (``checkpoint.pt`` in the checkpoint folder, written atomically every
@@ -268,21 +269,27 @@ def validate(
 ) -> dict[str, Any]:
     """Export to a temporary ONNX file and score the whole inference pipeline on the
     validation frames (module docstring); returns MAP and AP per class."""
-    from robotapp.evaluation.run import collect, score
+    from robotapp.evaluation.run import collect, score, scoring_options
     from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
 
     sources = [s for p in val_paths for s in find_sources(p, image_set)]
     limited = _limit(sources, config.val_frames)
     with tempfile.TemporaryDirectory() as tmp:
         path = to_onnx(model, model_meta(config, description), Path(tmp) / "val.onnx")
-        pipeline = ProposalPipeline(ProposalPipelineConfig(model=str(path), threads=config.threads))
-        collected = collect([(s.reader, s.mount, s.description) for s in limited], pipeline)
+        options, operating = scoring_options(
+            ProposalPipelineConfig(model=str(path), threads=config.threads)
+        )
+        pipeline = ProposalPipeline(options)
+        collected = collect(
+            [(s.reader, s.mount, s.description) for s in limited], pipeline, None, None, operating
+        )
         result = score(collected, str(path), True, {})
     model.train()
     det = result["detector"]
     return {
         "map": det["map"],
         "ap": det["ap"],
+        "map_at_threshold": det["map_at_threshold"],
         "frames": collected.frames,
         "confusion": result["confusion"],
     }
