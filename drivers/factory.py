@@ -9,6 +9,7 @@ missing optional dependency of one driver never breaks another, and raises
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,7 +17,11 @@ from drivers.base import MobileBase
 from drivers.camera import DepthCamera
 from drivers.clock import Clock
 from drivers.errors import DriverUnavailable
+from drivers.kinect2 import missing_dependency as kinect2_missing
+from drivers.kinect2.config import Kinect2CameraConfig
 from drivers.playback.config import PlaybackCameraConfig
+from drivers.robotino.rest_config import RobotinoRestConfig
+from drivers.robotino.serial_config import RobotinoSerialConfig
 from drivers.sim.config import KinematicBaseConfig, SimBaseConfig, SimCameraConfig
 from drivers.speaker import Speaker
 from drivers.speech.config import LogSpeakerConfig, Pyttsx3SpeakerConfig
@@ -30,6 +35,9 @@ class DriverKind:
     target: str  # "module:Class"
     summary: str
     world: bool = False  # part of the closed-loop world: built by make_sim_world, not alone
+    #: run when a config chooses this kind: why it cannot be used here (e.g. an optional
+    #: dependency missing, saying how to install it), or None
+    check: Callable[[], str | None] | None = None
 
     def load(self) -> type:
         module_name, _, class_name = self.target.partition(":")
@@ -55,6 +63,12 @@ CAMERAS: dict[str, DriverKind] = {
         "renders the closed-loop simulated world of a scenario from the simulated robot",
         world=True,
     ),
+    "kinect2": DriverKind(
+        Kinect2CameraConfig,
+        "drivers.kinect2.camera:Kinect2Camera",
+        "Kinect v2 through libfreenect2 (pylibfreenect2, the extra `kinect`; docs/hardware.md)",
+        check=kinect2_missing,
+    ),
 }
 
 BASES: dict[str, DriverKind] = {
@@ -68,6 +82,16 @@ BASES: dict[str, DriverKind] = {
         "drivers.sim.world:SimWorldBase",
         "the robot of the closed-loop simulated world (moves the sim camera's view)",
         world=True,
+    ),
+    "robotino_rest": DriverKind(
+        RobotinoRestConfig,
+        "drivers.robotino.rest:RobotinoRestBase",
+        "Festo Robotino 3/4 over its REST API (HTTP; robot software V4 and later)",
+    ),
+    "robotino_serial": DriverKind(
+        RobotinoSerialConfig,
+        "drivers.robotino.serial_base:RobotinoSerialBase",
+        "Festo Robotino 3/4 (or 2) through its I/O board's serial port (controld3 stopped)",
     ),
 }
 

@@ -34,7 +34,7 @@ from drivers.camera import DepthCamera
 from drivers.clock import Clock, MonotonicClock, VirtualClock
 from drivers.errors import DriverError
 from drivers.speaker import Speaker
-from drivers.types import DepthFrame, depth_problem
+from drivers.types import DepthFrame, Pose2D, depth_problem
 from robotapp.config import AppConfig
 from robotapp.events import EventLog, wall_clock
 from robotapp.governor import MotionGovernor
@@ -121,6 +121,8 @@ class App:
         )
         self.behavior = behavior or build_behavior(config)
         self.governor = MotionGovernor(config.motion, self.base, self.clock, self.events)
+        if getattr(self.camera, "odom_source", False) is None:  # a live camera (kinect2)
+            self.camera.odom_source = self._odometry  # type: ignore[attr-defined]
         self.mailbox: LatestMailbox[DepthFrame] = LatestMailbox()
         self.worker = PerceptionWorker(
             pipeline or build_pipeline(config), self.mailbox, self._from_worker
@@ -332,6 +334,12 @@ class App:
         self._deliveries.add(task)
         task.add_done_callback(self._deliveries.discard)
 
+    def _odometry(self) -> Pose2D:
+        """The base's latest odometry pose (the governor reads it at its rate), for a
+        camera that cannot know it: each of its frames is stamped with it."""
+        state = self.governor.last_state
+        return state.pose if state is not None else Pose2D()
+
     def _on_estimate(self, estimate: PeopleEstimate) -> None:
         self.latest_estimate = estimate
         self.estimates += 1
@@ -436,10 +444,12 @@ class App:
         stats = self.worker.stats
         people = len(self.latest_estimate.people) if self.latest_estimate else 0
         camera_bad = self.camera.stats.bad_frames + self.bad_frames
+        base_link = getattr(self.base, "status_text", None)  # a real base's link state
         return (
             f"camera {self._camera_state}: {self.frames} frames, {self.mailbox.dropped} dropped, "
             f"{camera_bad} bad | perception {stats.processed} done, "
             f"{stats.mean_latency_s * 1e3:.1f} ms, {stats.errors} errors | people {people} | "
             f"motion {self.governor.reason}, {self.governor.sent} commands, "
             f"{self.governor.errors} errors | said {self.spoken}"
+            + (f" | base {base_link}" if isinstance(base_link, str) else "")
         )

@@ -59,6 +59,18 @@ def _parser() -> argparse.ArgumentParser:
     add_config_args(run, positional=False)
     check = sub.add_parser("check-config", help="validate a configuration and print it resolved")
     add_config_args(check, positional=True)
+    doctor = sub.add_parser(
+        "doctor", help="check each configured device once (camera, base, speech, model; no motion)"
+    )
+    add_config_args(doctor, positional=False)
+    doctor.add_argument("--quiet-speech", action="store_true", help="do not speak the test phrase")
+    doctor.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="longest wait for each device (default 10 s)",
+    )
 
     simulate = sub.add_parser(
         "simulate", help="run the app closed loop in a scenario's simulated world (virtual time)"
@@ -280,6 +292,46 @@ def _parser() -> argparse.ArgumentParser:
         default="fixed",
         help="jet over 0.5-8 m (default) or per-frame min-max (the authors')",
     )
+
+    view = sub.add_parser(
+        "view",
+        help="draw what the robot sees and decides, frame by frame, into a video (extra 'view')",
+        description="Run a recording through the perception pipeline and draw each frame: "
+        "the depth image with proposals, detections and tracks beside a map with the "
+        "robot, the area of interest, tracks, goals and routes (docs/view.md).",
+    )
+    view.add_argument(
+        "recording",
+        metavar="RECORDING",
+        help="a recording, a scenario file or a MobilityAids folder",
+    )
+    view.add_argument(
+        "--events",
+        default=None,
+        metavar="EVENTS.jsonl",
+        help="the app's event log: the guidance state, decision and last spoken line",
+    )
+    view.add_argument(
+        "--events-offset",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="move the frames this many seconds later against the events (default 0: the "
+        "first frame at the 'started' event)",
+    )
+    view.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="take [perception], [tracking], [guidance] and [navigation] from this configuration",
+    )
+    view.add_argument(
+        "--model",
+        default=None,
+        metavar="FILE",
+        help="ONNX detector (default: [perception] model of --config, else models/detector.onnx)",
+    )
+    view.add_argument("--out", required=True, metavar="FILE.mp4", help="the video (H.264)")
 
     dataset = sub.add_parser("dataset", help="dataset tools")
     dataset_sub = dataset.add_subparsers(
@@ -650,6 +702,65 @@ def _train(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _view(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    try:
+        from robotapp.view.replay import replay
+    except ImportError as exc:  # the extra 'view' (MissingExtraError says what to install)
+        print(f"robotapp: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    from behaviors.guidance import GuidanceConfig
+    from robotapp.perception.pipeline import ProposalPipelineConfig
+    from robotapp.progress import Progress
+    from robotapp.view.errors import ViewError
+
+    options = ProposalPipelineConfig(model="")
+    tracking = guidance = navigation = None
+    if args.config:
+        config = _load(args.config, [])
+        if config is None:
+            return EXIT_USAGE
+        if config.perception.kind != "proposals":
+            print(
+                f'robotapp: error: {args.config}: [perception] kind must be "proposals"',
+                file=sys.stderr,
+            )
+            return EXIT_USAGE
+        options, tracking = config.perception.options, config.tracking
+        navigation = config.navigation
+        if isinstance(config.guidance.options, GuidanceConfig):  # else: the defaults' area
+            guidance = config.guidance.options
+    shipped = Path(__file__).resolve().parents[1] / "models" / "detector.onnx"
+    model = args.model or options.model or str(shipped)
+    if not Path(model).is_file():
+        print(f"robotapp: error: detector model {model}: no such file", file=sys.stderr)
+        return EXIT_USAGE
+    options = dataclasses.replace(options, model=str(Path(model).resolve()))
+    out = Path(args.out)
+    if out.suffix.lower() != ".mp4":
+        print(f"robotapp: error: --out {out}: the video must be an .mp4 file", file=sys.stderr)
+        return EXIT_USAGE
+    started = time.perf_counter()
+    try:
+        frames = replay(
+            args.recording,
+            out,
+            args.events,
+            perception=options,
+            tracking=tracking,
+            guidance=guidance,
+            navigation=navigation,
+            events_offset_s=args.events_offset,
+            progress=Progress("view").update,
+        )
+    except (ViewError, ImportError) as exc:  # bad input, or the extra is missing
+        print(f"robotapp: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"{out}: {frames} frames in {time.perf_counter() - started:.1f} s")
+    return EXIT_OK
+
+
 def _simulate(args: argparse.Namespace) -> int:
     config_path = args.config or str(Path(__file__).resolve().parents[1] / "config" / "sim.toml")
     scenario = Path(args.scenario).resolve()
@@ -686,6 +797,12 @@ def main(argv: list[str] | None = None) -> int:
         return _evaluate(args)
     if args.command == "train":
         return _train(args)
+    if args.command == "doctor":
+        from robotapp.doctor import doctor_main
+
+        return doctor_main(args)
+    if args.command == "view":
+        return _view(args)
     if args.command == "estimate-params":
         return _estimate_params(args, sys.argv[1:] if argv is None else list(argv))
     config = _load(args.config, args.overrides)

@@ -21,6 +21,7 @@ import dataclasses
 import math
 import tomllib
 import typing
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -100,16 +101,28 @@ class Section:
     kinds: dict[str, type] | None = None
     default_kind: str | None = None
     plain: type | None = None
+    #: kind -> a check run when the config chooses it: why it cannot be used here, or None
+    checks: dict[str, Callable[[], str | None]] | None = None
 
 
 def _kinds(registry: dict[str, factory.DriverKind]) -> dict[str, type]:
     return {name: entry.config for name, entry in registry.items()}
 
 
+def _checks(registry: dict[str, factory.DriverKind]) -> dict[str, Callable[[], str | None]]:
+    return {name: entry.check for name, entry in registry.items() if entry.check is not None}
+
+
 SECTIONS: dict[str, Section] = {
-    "camera": Section("depth camera driver", _kinds(factory.CAMERAS), "playback"),
-    "base": Section("mobile base driver", _kinds(factory.BASES), "kinematic"),
-    "speech": Section("speaker driver", _kinds(factory.SPEAKERS), "log"),
+    "camera": Section(
+        "depth camera driver", _kinds(factory.CAMERAS), "playback", checks=_checks(factory.CAMERAS)
+    ),
+    "base": Section(
+        "mobile base driver", _kinds(factory.BASES), "kinematic", checks=_checks(factory.BASES)
+    ),
+    "speech": Section(
+        "speaker driver", _kinds(factory.SPEAKERS), "log", checks=_checks(factory.SPEAKERS)
+    ),
     "perception": Section(
         "perception pipeline", {k: cfg for k, (cfg, _) in PIPELINES.items()}, "passthrough"
     ),
@@ -303,6 +316,10 @@ def _section(
             f"{where}: [{name}] kind = {_fmt(kind_value)} is not a known {spec.doc}; "
             f"allowed: {', '.join(_fmt(k) for k in spec.kinds)}"
         )
+    check = (spec.checks or {}).get(kind_value)
+    problem = check() if check is not None else None
+    if problem:
+        raise ConfigError(f"{where}: [{name}] kind = {_fmt(kind_value)} cannot be used: {problem}")
     options = _build(
         spec.kinds[kind_value], name, raw, base_dir, f" for kind {kind_value!r}", source
     )

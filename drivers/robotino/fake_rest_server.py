@@ -1,0 +1,461 @@
+"""A fake Robotino REST server on loopback, for tests and dry runs without a robot.
+
+A real HTTP/1.1 server (``http.server.ThreadingHTTPServer``, keep-alive) speaking the
+endpoints of ../shared/specs/robotino.md section 1 that the driver uses:
+
+- ``POST`` (or ``PUT``) ``/data/omnidrive?sid=NAME``, body ``[vx, vy, omega]``: the new
+  command; answered ``{}``; a body that is not three finite numbers gets 400;
+- ``GET /data/odometry``: ``[x, y, rot, vx, vy, omega, seq]`` (seq counts the reads);
+- ``GET /data/bumper``: ``{"value": true/false}`` (set with :meth:`FakeRobotino.set_bumper`).
+
+The motion model is a holonomic base without ramps: the velocity is the command with
+each of |vx|, |vy| clamped to 0.8 m/s and |omega| to 180 deg/s, held constant until
+the next command. Over dt the pose follows the exact solution of
+yaw' = omega, (x, y)' = R(yaw) (vx, vy):
+
+    yaw1 = yaw0 + omega dt
+    x1 = x0 + (vx (sin yaw1 - sin yaw0) + vy (cos yaw1 - cos yaw0)) / omega
+    y1 = y0 + (vx (cos yaw0 - cos yaw1) + vy (sin yaw1 - sin yaw0)) / omega
+
+(the straight line R(yaw0) (vx, vy) dt when omega = 0). Like the robot, the motors stop
+when no command arrived for ``watchdog_s`` (200 ms); a stop while the velocity was not
+zero is recorded in :attr:`FakeRobotino.watchdog_stops` (the client was supposed to
+keep commanding). The bumper does not stop the motors (the app's governor does).
+
+Faults for the next ``count`` requests (or until :meth:`FakeRobotino.clear_faults`),
+optionally only on one path: :meth:`~FakeRobotino.fail` (an HTTP error status, 500),
+:meth:`~FakeRobotino.slow` (answer after a delay; a command takes effect then),
+:meth:`~FakeRobotino.malformed` (a bad body, 200 OK). :meth:`~FakeRobotino.stop` and
+:meth:`~FakeRobotino.start` (again) serve on the same port; between them connections
+are refused.
+
+Run ``python -m drivers.robotino.fake_rest_server --port 8080`` to try the driver
+without a robot (docs/hardware.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import math
+import signal
+import socket
+import threading
+import time
+from dataclasses import dataclass
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+log = logging.getLogger("drivers.robotino.fake_rest_server")
+
+#: A default malformed answer per path (a wrong type where a number or bool belongs).
+DEFAULT_MALFORMED: dict[str, bytes] = {
+    "/data/odometry": b'[0.0, 0.0, "north", 0.0, 0.0, 0.0, 1]',
+    "/data/bumper": b'{"value": "no"}',
+}
+
+ODOMETRY = "/data/odometry"
+BUMPER = "/data/bumper"
+OMNIDRIVE = "/data/omnidrive"
+
+
+@dataclass(frozen=True)
+class Command:
+    """One omnidrive command as received: server time (time.monotonic), velocity, client sid."""
+
+    t: float
+    vx: float
+    vy: float
+    omega: float
+    sid: str
+
+    def is_zero(self) -> bool:
+        return self.vx == 0.0 and self.vy == 0.0 and self.omega == 0.0
+
+
+@dataclass
+class Fault:
+    """An injected fault: ``kind`` "error" (answer ``status``), "slow" (answer after
+    ``delay_s``) or "malformed" (answer ``body``, or :data:`DEFAULT_MALFORMED`), for the
+    next ``count`` matching requests (None: until cleared), on ``path`` only (None: all)."""
+
+    kind: str
+    count: int | None = None
+    path: str | None = None
+    status: int = 500
+    delay_s: float = 0.0
+    body: bytes | None = None
+
+    def matches(self, path: str) -> bool:
+        return self.path is None or self.path == path
+
+
+def _clip(value: float, limit: float) -> float:
+    return max(-limit, min(limit, value))
+
+
+def integrate(
+    x: float, y: float, yaw: float, vx: float, vy: float, omega: float, dt: float
+) -> tuple[float, float, float]:
+    """The pose after moving with constant body velocity (vx, vy, omega) for dt (module doc)."""
+    yaw1 = yaw + omega * dt
+    if abs(omega) < 1e-9:
+        c, s = math.cos(yaw), math.sin(yaw)
+        return x + (c * vx - s * vy) * dt, y + (s * vx + c * vy) * dt, yaw1
+    s0, c0, s1, c1 = math.sin(yaw), math.cos(yaw), math.sin(yaw1), math.cos(yaw1)
+    dx = (vx * (s1 - s0) + vy * (c1 - c0)) / omega
+    dy = (vx * (c0 - c1) + vy * (s1 - s0)) / omega
+    return x + dx, y + dy, yaw1
+
+
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+    def __init__(self, address: tuple[str, int], robot: FakeRobotino) -> None:
+        self.robot = robot
+        self.closing = threading.Event()
+        self.connections: set[socket.socket] = set()
+        self.connections_lock = threading.Lock()
+        super().__init__(address, _Handler)
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        log.debug("fake robotino: request from %s failed", client_address, exc_info=True)
+
+
+class _Handler(BaseHTTPRequestHandler):
+    protocol_version = "HTTP/1.1"  # keep-alive, as a client would hope for
+    timeout = 10.0  # an idle kept-alive connection is dropped after this
+    disable_nagle_algorithm = True  # headers and body go out at once (no delayed-ACK stall)
+    server: _Server
+
+    def setup(self) -> None:
+        super().setup()
+        with self.server.connections_lock:
+            self.server.connections.add(self.connection)
+
+    def finish(self) -> None:
+        with self.server.connections_lock:
+            self.server.connections.discard(self.connection)
+        with contextlib.suppress(OSError):
+            super().finish()
+
+    def do_GET(self) -> None:
+        self.server.robot._handle(self, "GET")
+
+    def do_POST(self) -> None:
+        self.server.robot._handle(self, "POST")
+
+    def do_PUT(self) -> None:
+        self.server.robot._handle(self, "PUT")
+
+    def log_message(self, format: str, *args: Any) -> None:
+        log.debug("fake robotino: " + format, *args)
+
+
+class FakeRobotino:
+    """The fake robot: its REST server, motion model, bumper, faults and records.
+
+    Thread-safe: the server answers in its own threads; tests read and steer from theirs.
+    """
+
+    def __init__(
+        self,
+        port: int = 0,
+        host: str = "127.0.0.1",
+        watchdog_s: float = 0.2,
+        max_speed_mps: float = 0.8,
+        max_omega_radps: float = math.pi,
+    ) -> None:
+        self.host = host
+        self.port = port  # 0: a free port, chosen at the first start and kept
+        self.watchdog_s = watchdog_s
+        self.max_speed_mps = max_speed_mps
+        self.max_omega_radps = max_omega_radps
+        self._lock = threading.Lock()
+        self._server: _Server | None = None
+        self._thread: threading.Thread | None = None
+        self._pose = (0.0, 0.0, 0.0)
+        self._velocity = (0.0, 0.0, 0.0)  # clamped command in force
+        self._t = time.monotonic()  # the pose is integrated up to here
+        self._last_command_t = -math.inf
+        self._bumper = False
+        self._seq = 0
+        self._faults: list[Fault] = []
+        self._commands: list[Command] = []
+        self._watchdog_stops: list[float] = []
+        self.requests: dict[str, int] = {}  # "METHOD /path" -> how many arrived
+
+    # -- server lifecycle ----------------------------------------------------------
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    @property
+    def running(self) -> bool:
+        return self._server is not None
+
+    def start(self) -> FakeRobotino:
+        """Serve (again) on the same port; returns self."""
+        if self._server is not None:
+            return self
+        server = _Server((self.host, self.port), self)
+        self.port = server.server_address[1]
+        self._server = server
+        self._thread = threading.Thread(
+            target=server.serve_forever,
+            kwargs={"poll_interval": 0.05},
+            daemon=True,
+            name=f"fake-robotino-{self.port}",
+        )
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop serving and drop every open connection (clients then see refused
+        connections until :meth:`start`). The pose and the records are kept."""
+        server, self._server = self._server, None
+        if server is None:
+            return
+        server.closing.set()  # slow answers in flight give up
+        server.shutdown()
+        server.server_close()
+        with server.connections_lock:
+            connections = list(server.connections)
+        for conn in connections:
+            with contextlib.suppress(OSError):
+                conn.shutdown(socket.SHUT_RDWR)
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def restart(self) -> None:
+        """Stop, then serve again on the same port."""
+        self.stop()
+        self.start()
+
+    def __enter__(self) -> FakeRobotino:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- steering -------------------------------------------------------------------
+    def set_bumper(self, contact: bool) -> None:
+        with self._lock:
+            self._bumper = bool(contact)
+
+    def fail(self, status: int = 500, count: int | None = None, path: str | None = None) -> None:
+        """Answer HTTP ``status`` to the next ``count`` requests (None: until cleared)."""
+        self._add(Fault("error", count, path, status=status))
+
+    def slow(self, delay_s: float, count: int | None = None, path: str | None = None) -> None:
+        """Answer the next ``count`` requests only after ``delay_s``."""
+        self._add(Fault("slow", count, path, delay_s=delay_s))
+
+    def malformed(
+        self, body: bytes | None = None, count: int | None = None, path: str | None = None
+    ) -> None:
+        """Answer the next ``count`` requests with ``body`` (default: a wrong type)."""
+        self._add(Fault("malformed", count, path, body=body))
+
+    def clear_faults(self) -> None:
+        with self._lock:
+            self._faults.clear()
+
+    def _add(self, fault: Fault) -> None:
+        with self._lock:
+            self._faults.append(fault)
+
+    # -- observations ------------------------------------------------------------------
+    @property
+    def commands(self) -> list[Command]:
+        """Every omnidrive command received, in order."""
+        with self._lock:
+            return list(self._commands)
+
+    @property
+    def last_command(self) -> Command | None:
+        with self._lock:
+            return self._commands[-1] if self._commands else None
+
+    @property
+    def watchdog_stops(self) -> list[float]:
+        """Times (time.monotonic) at which the motors stopped because commands stopped
+        arriving while the velocity was not zero."""
+        with self._lock:
+            self._advance(time.monotonic())
+            return list(self._watchdog_stops)
+
+    def pose(self) -> tuple[float, float, float]:
+        """(x, y, yaw) now."""
+        with self._lock:
+            self._advance(time.monotonic())
+            return self._pose
+
+    def velocity(self) -> tuple[float, float, float]:
+        """The body velocity in force now (zero after a watchdog stop)."""
+        with self._lock:
+            self._advance(time.monotonic())
+            return self._velocity
+
+    # -- the model ---------------------------------------------------------------------
+    def _advance(self, now: float) -> None:
+        """Integrate the pose up to ``now``, applying the watchdog (lock held)."""
+        if now <= self._t:
+            return
+        if any(self._velocity):
+            deadline = self._last_command_t + self.watchdog_s
+            if now > deadline:
+                self._move(max(self._t, deadline))
+                self._velocity = (0.0, 0.0, 0.0)
+                self._watchdog_stops.append(deadline)
+        self._move(now)
+
+    def _move(self, until: float) -> None:
+        dt = until - self._t
+        if dt > 0:
+            self._pose = integrate(*self._pose, *self._velocity, dt)
+            self._t = until
+
+    # -- HTTP ----------------------------------------------------------------------------
+    def _take_fault(self, path: str) -> Fault | None:
+        with self._lock:
+            for fault in self._faults:
+                if fault.matches(path):
+                    if fault.count is not None:
+                        fault.count -= 1
+                        if fault.count <= 0:
+                            self._faults.remove(fault)
+                    return fault
+        return None
+
+    def _handle(self, handler: _Handler, method: str) -> None:
+        parts = urlsplit(handler.path)
+        path = parts.path
+        key = f"{method} {path}"
+        try:
+            length = int(handler.headers.get("Content-Length") or 0)
+            body = handler.rfile.read(length) if length > 0 else b""
+        except (OSError, ValueError):
+            handler.close_connection = True
+            return
+        with self._lock:
+            self.requests[key] = self.requests.get(key, 0) + 1
+        fault = self._take_fault(path)
+        slow = fault is not None and fault.kind == "slow"
+        if slow and handler.server.closing.wait(fault.delay_s):  # type: ignore[union-attr]
+            handler.close_connection = True
+            return
+        if fault is not None and fault.kind == "error":
+            self._respond(handler, fault.status, b'{"error": "injected fault"}')
+            return
+        status, answer = self._answer(method, path, parts.query, body)
+        if fault is not None and fault.kind == "malformed" and status == 200:
+            answer = fault.body if fault.body is not None else DEFAULT_MALFORMED.get(path, b"{")
+        self._respond(handler, status, answer)
+
+    def _answer(self, method: str, path: str, query: str, body: bytes) -> tuple[int, bytes]:
+        now = time.monotonic()
+        if path == OMNIDRIVE and method in ("POST", "PUT"):
+            try:
+                value = json.loads(body)
+                ok = (
+                    isinstance(value, list)
+                    and len(value) == 3
+                    and all(
+                        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                        for v in value
+                    )
+                )
+            except ValueError:
+                ok = False
+            if not ok:
+                return 400, b'{"error": "expected [vx, vy, omega]"}'
+            sid = parse_qs(query).get("sid", [""])[0]
+            vx, vy, omega = (float(v) for v in value)
+            with self._lock:
+                self._advance(now)
+                self._commands.append(Command(now, vx, vy, omega, sid))
+                self._last_command_t = now
+                self._velocity = (
+                    _clip(vx, self.max_speed_mps),
+                    _clip(vy, self.max_speed_mps),
+                    _clip(omega, self.max_omega_radps),
+                )
+            return 200, b"{}"
+        if method != "GET":
+            return 405, b'{"error": "method not allowed"}'
+        with self._lock:
+            self._advance(now)
+            if path == ODOMETRY:
+                self._seq += 1
+                x, y, yaw = self._pose
+                yaw = math.atan2(math.sin(yaw), math.cos(yaw))
+                return 200, json.dumps([x, y, yaw, *self._velocity, self._seq]).encode()
+            if path == BUMPER:
+                return 200, json.dumps({"value": self._bumper}).encode()
+        return 404, b'{"error": "not found"}'
+
+    @staticmethod
+    def _respond(handler: _Handler, status: int, body: bytes) -> None:
+        try:
+            handler.send_response(status)
+            handler.send_header("Content-Type", "application/json")
+            handler.send_header("Content-Length", str(len(body)))
+            handler.end_headers()
+            handler.wfile.write(body)
+        except OSError:  # the client gave up (timed out) or the server is stopping
+            handler.close_connection = True
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Serve until Ctrl-C or SIGTERM, printing the URL and each watchdog stop."""
+    parser = argparse.ArgumentParser(
+        prog="python -m drivers.robotino.fake_rest_server",
+        description="A fake Robotino REST server (odometry, bumper, omnidrive) for dry runs.",
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    parser.add_argument("--port", type=int, default=8080, help="TCP port (0 = any free port)")
+    parser.add_argument(
+        "--watchdog-s", type=float, default=0.2, help="motors stop after this long without command"
+    )
+    args = parser.parse_args(argv)
+    robot = FakeRobotino(args.port, args.host, watchdog_s=args.watchdog_s)
+    try:
+        robot.start()
+    except OSError as exc:
+        print(f"cannot listen on {args.host}:{args.port}: {exc}")
+        return 1
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    print(f"fake Robotino REST server on {robot.url} (Ctrl-C to stop)", flush=True)
+    print(
+        "  try: robotapp run --config config/dry-run.toml --set base.kind=robotino_rest "
+        f"--set base.url={robot.url}",
+        flush=True,
+    )
+    reported = 0
+    while not done.wait(0.5):
+        stops = robot.watchdog_stops
+        for t in stops[reported:]:
+            print(f"watchdog stop: no command for {robot.watchdog_s} s (t = {t:.3f})", flush=True)
+        reported = len(stops)
+    robot.stop()
+    x, y, yaw = robot.pose()
+    last = robot.last_command
+    print(
+        f"stopped: {len(robot.commands)} commands, {len(robot.watchdog_stops)} watchdog stops, "
+        f"last command {None if last is None else (last.vx, last.vy, last.omega)}, "
+        f"pose ({x:.3f} m, {y:.3f} m, {math.degrees(yaw):.1f} deg)",
+        flush=True,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
