@@ -27,15 +27,18 @@ system-deps:
 $(STAMP): pyproject.toml
 	@[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev,train]'
+	$(BIN)/python -m pip install -q -e '.[dev,train,view]'
 	@touch $(STAMP)
 
 # The closed-loop guidance demo: two visitors (a walker user, then a pedestrian) in the simulated
-# world, in real time (110 s), each event printed as a line; it ends by itself.
+# world, in real time (110 s), each event printed as a line; it ends by itself and leaves the
+# operator view of the run as a video (docs/view.md).
 demo: setup
+	@mkdir -p runs
 	$(BIN)/robotapp simulate config/scenarios/guidance/two_visitors.toml --realtime \
-	    --events runs/demo-events.jsonl --set logging.level=warning
+	    --events runs/demo-events.jsonl --video runs/demo.mp4 --set logging.level=warning
 	@echo "events: runs/demo-events.jsonl"
+	@echo "video:  runs/demo.mp4 (the operator view of this run)"
 
 lint: setup
 	$(BIN)/ruff check .

@@ -146,6 +146,10 @@ class App:
         virtual = isinstance(self.clock, VirtualClock)
         self._latency = config.service.virtual_latency_s if virtual else 0.0
         self._deliveries: set[asyncio.Task[None]] = set()  # estimates not yet due
+        # the operator view ([view]): built in run() when live or video is configured
+        self.view_state: Any = None
+        self.live_view: Any = None
+        self.recorder: Any = None
 
     # -- lifecycle --------------------------------------------------------------
     def request_stop(self, reason: str, exit_code: int = 0) -> None:
@@ -179,6 +183,7 @@ class App:
                 advancer.cancel()
             return 1
         self._camera_state = "ok"
+        self._start_view()
         self.worker.start()
         self.governor.start()
         tasks = [
@@ -232,6 +237,7 @@ class App:
         stopped = await asyncio.to_thread(self.worker.stop, self._left(deadline, 0.4))
         if not stopped:
             log.error("perception worker did not stop in time (left behind: daemon thread)")
+        await self._stop_view()
         await self._close_drivers(deadline)
         self.notifier.status(f"stopped: {self.stop_reason}")
         log.info("summary: %s", self.status_line())
@@ -333,6 +339,81 @@ class App:
         task = asyncio.ensure_future(deliver())
         self._deliveries.add(task)
         task.add_done_callback(self._deliveries.discard)
+
+    # -- the operator view (robotapp/view/, docs/view.md) ------------------------------
+    def _start_view(self) -> None:
+        """Start the live view and/or the video recorder of ``[view]``; either failing
+        (foxglove-sdk or imageio-ffmpeg missing, the port taken) is logged and the run
+        goes on without it: the operator view never stops the robot."""
+        view = self.config.view
+        if not (view.live or view.video):
+            return
+        from behaviors.guidance import GuidanceConfig
+        from robotapp.view.frame import ViewState
+
+        options = self.config.guidance.options
+        guidance = options if isinstance(options, GuidanceConfig) else GuidanceConfig()
+        navigation = self.config.navigation
+        self.view_state = ViewState()
+        self.events.listeners.append(self.view_state.apply)
+        if view.live:
+            try:
+                from robotapp.view.live import LiveView
+
+                live = LiveView(view, guidance, navigation)
+                live.start()
+                self.live_view = live
+                self.events.emit("live_view", url=f"ws://{view.host}:{live.port}")
+            except Exception as exc:  # ImportError (no extra), OSError / RuntimeError (port)
+                log.error("live view not started: %s", exc)
+                self.events.emit("view_failed", what="live", error=str(exc))
+        if view.video:
+            try:
+                from robotapp.view.recorder import ViewRecorder
+
+                fps = getattr(self.camera, "nominal_fps", None) or view.video_fps
+                self.recorder = ViewRecorder(
+                    view.video,
+                    fps,
+                    guidance,
+                    navigation,
+                    lossless=isinstance(self.clock, VirtualClock),
+                )
+            except Exception as exc:
+                log.error("video %s not recorded: %s", view.video, exc)
+                self.events.emit("view_failed", what="video", error=str(exc))
+        if self.live_view is not None or self.recorder is not None:
+            self.worker.observers.append(self._observe)
+
+    def _observe(self, frame: DepthFrame, estimate: PeopleEstimate) -> None:
+        """In the perception thread: one view frame to the live view and the recorder."""
+        from robotapp.view.frame import ViewFrame
+
+        state = self.view_state
+        view = ViewFrame(
+            frame=frame,
+            estimate=estimate,
+            proposals=estimate.proposal_boxes,
+            state=state.state,
+            said=state.said,
+            decision=state.decision,
+            t=self.clock.now() - self.events.start,
+        )
+        if self.live_view is not None:
+            self.live_view.offer(view)
+        if self.recorder is not None:
+            self.recorder.offer(view)
+
+    async def _stop_view(self) -> None:
+        if self.live_view is not None:
+            await asyncio.to_thread(self.live_view.stop)
+            self.live_view = None
+        if self.recorder is not None:
+            recorder, self.recorder = self.recorder, None
+            path = await asyncio.to_thread(recorder.close)
+            if path is not None:
+                log.info("video: %s (%d frames)", path, recorder.frames)
+                self.events.emit("video", path=str(path), frames=recorder.frames)
 
     def _odometry(self) -> Pose2D:
         """The base's latest odometry pose (the governor reads it at its rate), for a

@@ -93,6 +93,13 @@ def _parser() -> argparse.ArgumentParser:
         help="write the app's events here (JSON lines; same as --set logging.event_log=...)",
     )
     simulate.add_argument(
+        "--video",
+        default=None,
+        metavar="FILE.mp4",
+        help="record the operator view of the run, every frame (same as --set view.video=...; "
+        "docs/view.md)",
+    )
+    simulate.add_argument(
         "--quiet", action="store_true", help="do not print each event as a readable line"
     )
 
@@ -769,6 +776,8 @@ def _simulate(args: argparse.Namespace) -> int:
         overrides.append("service.clock=monotonic")
     if args.events:
         overrides.append(f"logging.event_log={Path(args.events).resolve()}")
+    if args.video:
+        overrides.append(f"view.video={Path(args.video).resolve()}")
     if not args.quiet:
         overrides.append("logging.echo_events=true")
     config = _load(config_path, overrides)

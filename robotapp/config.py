@@ -33,6 +33,7 @@ from drivers.options import option
 from robotapp.governor import MotionConfig
 from robotapp.perception.registry import PIPELINES
 from robotapp.perception.tracker import TrackerConfig
+from robotapp.view.config import ViewConfig
 
 
 class ConfigError(ValueError):
@@ -134,6 +135,7 @@ SECTIONS: dict[str, Section] = {
     "motion": Section("motion governor", plain=MotionConfig),
     "service": Section("process and systemd", plain=ServiceConfig),
     "logging": Section("logs and event log", plain=LoggingConfig),
+    "view": Section("operator view: live (Foxglove) and video", plain=ViewConfig),
 }
 
 
@@ -160,6 +162,7 @@ class AppConfig:
     motion: MotionConfig
     service: ServiceConfig
     logging: LoggingConfig
+    view: ViewConfig
 
 
 # -- value checks ------------------------------------------------------------------

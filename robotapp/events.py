@@ -14,6 +14,7 @@ import datetime
 import json
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -31,6 +32,8 @@ class EventLog:
         self.echo = echo
         self._file: IO[str] | None = None
         self.count = 0
+        #: called with each event's record (``t``, ``event``, fields) as it is emitted
+        self.listeners: list[Callable[[dict[str, Any]], None]] = []
         self.start = self._now()
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -45,9 +48,14 @@ class EventLog:
         if self.echo is not None:
             self.echo.write(readable(t, event, fields) + "\n")
             self.echo.flush()
+        record = {"t": round(t, 6), "event": event, **fields}
+        for listener in self.listeners:
+            try:
+                listener(record)
+            except Exception:  # a listener (the operator view) never breaks the log
+                log.exception("event listener %r failed on %s", listener, event)
         if self._file is None:
             return
-        record = {"t": round(t, 6), "event": event, **fields}
         try:
             self._file.write(json.dumps(record, default=str) + "\n")
         except (OSError, ValueError) as exc:

@@ -2,7 +2,8 @@
 
 The thread takes the newest frame from a :class:`~robotapp.mailbox.LatestMailbox`,
 runs ``pipeline.process(frame)`` and hands the estimate to ``on_result`` (called
-in the worker thread: the app forwards it to the event loop thread-safely). It
+in the worker thread: the app forwards it to the event loop thread-safely), then the
+frame and the estimate to each of ``observers`` (the operator view). It
 beats a heartbeat at least every ``idle_wake_s`` so the app can tell a live but
 idle worker from a stuck one; a pipeline exception is logged and counted, the
 frame dropped, and the worker goes on.
@@ -44,10 +45,14 @@ class PerceptionWorker:
         mailbox: LatestMailbox[DepthFrame],
         on_result: Callable[[PeopleEstimate], None],
         idle_wake_s: float = 0.2,
+        observers: list[Callable[[DepthFrame, PeopleEstimate], None]] | None = None,
     ) -> None:
         self.pipeline = pipeline
         self.mailbox = mailbox
         self.on_result = on_result
+        #: called in this thread with each frame and its estimate after ``on_result``
+        #: (the operator view); each must return at once, and a failing one is logged
+        self.observers = list(observers or [])
         self.idle_wake_s = idle_wake_s
         self.stats = WorkerStats()
         self.heartbeat = time.monotonic()  # liveness is real time, as systemd's watchdog is
@@ -108,3 +113,8 @@ class PerceptionWorker:
         self.stats.last_latency_s = latency
         self.stats.total_latency_s += latency
         self.on_result(estimate)
+        for observer in self.observers:
+            try:
+                observer(frame, estimate)
+            except Exception:
+                log.exception("perception observer %r failed on frame %d", observer, frame.seq)

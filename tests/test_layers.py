@@ -88,3 +88,13 @@ def test_training_is_a_tool_outside_the_live_loop() -> None:
         "robotapp/evaluation",
     ):
         assert offenders(folder, ("torch", "robotapp.train")) == [], folder
+
+
+def test_the_operator_view_draws_and_serves_but_never_drives() -> None:
+    """robotapp/view: called by the composition (app, cli) and the replay; it reads
+    behaviours' config and perception's types, but never the loop, the drivers' factory or
+    a driver of its own (it sends nothing to the robot)."""
+    forbidden = ("robotapp.app", "robotapp.cli", "drivers.factory", "drivers.robotino", "asyncio")
+    found = offenders("robotapp/view", forbidden)
+    # the benchmark alone runs a client event loop (it is a tool run by hand, not the app)
+    assert [f for f in found if not f.startswith("robotapp/view/bench.py")] == []

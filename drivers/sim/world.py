@@ -60,6 +60,11 @@ class SimCamera(DepthCamera):
         if add_busy_check is not None:
             add_busy_check(lambda: self._rendering)
 
+    @property
+    def nominal_fps(self) -> float:
+        """The frame rate of the scenario (frames per second of simulated time)."""
+        return float(self.world.scenario.fps)
+
     async def start(self) -> None:
         self._stopped.clear()
 

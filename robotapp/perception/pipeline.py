@@ -157,6 +157,7 @@ class ProposalPipeline:
             stage_ms=dict(result.times.ms),
             notes=tuple(result.notes),
             clearance_m=result.clearance_m,
+            proposal_boxes=result.rois.boxes,
         )
 
     # -- the stages ---------------------------------------------------------------------------

@@ -92,6 +92,8 @@ class PeopleEstimate:
     stage_ms: dict[str, float] = field(default_factory=dict)  # milliseconds per stage
     notes: tuple[str, ...] = ()  # why a stage had nothing to work with
     clearance_m: float | None = None  # free distance ahead (m), None: nothing seen
+    #: (R, 4) image boxes x1 y1 x2 y2 of the ROIs the detector scored (None: not kept)
+    proposal_boxes: np.ndarray | None = None
 
 
 class PerceptionPipeline(Protocol):
