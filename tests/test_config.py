@@ -28,9 +28,17 @@ def robotapp(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.parametrize("name", ["dry-run.toml", "robot.toml"])
-def test_shipped_configs_validate(name: str) -> None:
+def test_shipped_configs_validate(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # robot.toml names the Kinect v2, whose pylibfreenect2 this machine lacks: pretend it is
+    # there (the refusal without it is tests/test_kinect2.py's)
+    from robotapp import config as config_module
+
+    monkeypatch.setitem(config_module.SECTIONS["camera"].checks, "kinect2", lambda: None)
     config = load_config(ROOT / "config" / name)
     assert config.motion.rate_hz == 10.0
+    if name == "robot.toml":  # the real hardware, never a fake, and no live view by default
+        assert (config.camera.kind, config.base.kind) == ("kinect2", "robotino_rest")
+        assert config.speech.kind == "pyttsx3" and not config.view.live
 
 
 def test_check_config_prints_the_resolved_config_as_valid_toml() -> None:
