@@ -382,7 +382,6 @@ class RobotinoRestBase(MobileBase):
             self._failed_tries = 0
             if not self._closing and self._command.is_zero():
                 self._fresh = False  # zero just went out
-        self._ever_ok.set()
         if first:
             log.info("Robotino REST at %s: link ok", self.config.url)
         else:
@@ -392,6 +391,7 @@ class RobotinoRestBase(MobileBase):
                 was_down_s,
                 tries,
             )
+        self._ever_ok.set()  # after the log line: open() returns once "link ok" is logged
 
     def _link_down(self, reason: str) -> None:
         """A request failed: close the connection, consider the motors stopped, log a
