@@ -479,6 +479,19 @@ def _bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _proposals_config(path: str) -> AppConfig | None:
+    """The app configuration at ``path`` for a tool that runs the paper's pipeline: None
+    (the error printed) when it does not load or its ``[perception] kind`` is not
+    "proposals"."""
+    config = _load(path, [])
+    if config is None:
+        return None
+    if config.perception.kind != "proposals":
+        print(f'robotapp: error: {path}: [perception] kind must be "proposals"', file=sys.stderr)
+        return None
+    return config
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     import dataclasses
     import json
@@ -499,14 +512,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     options = ProposalPipelineConfig(model="")
     tracking_base = None
     if args.config:
-        config = _load(args.config, [])
+        config = _proposals_config(args.config)
         if config is None:
-            return EXIT_USAGE
-        if config.perception.kind != "proposals":
-            print(
-                f'robotapp: error: {args.config}: [perception] kind must be "proposals"',
-                file=sys.stderr,
-            )
             return EXIT_USAGE
         options = config.perception.options
         tracking_base = config.tracking
@@ -725,14 +732,8 @@ def _view(args: argparse.Namespace) -> int:
     options = ProposalPipelineConfig(model="")
     tracking = guidance = navigation = None
     if args.config:
-        config = _load(args.config, [])
+        config = _proposals_config(args.config)
         if config is None:
-            return EXIT_USAGE
-        if config.perception.kind != "proposals":
-            print(
-                f'robotapp: error: {args.config}: [perception] kind must be "proposals"',
-                file=sys.stderr,
-            )
             return EXIT_USAGE
         options, tracking = config.perception.options, config.tracking
         navigation = config.navigation
