@@ -10,14 +10,13 @@ from pathlib import Path
 
 import imageio.v3 as iio
 import pytest
+import websockets  # the dev extra's Foxglove client
 
 from drivers.types import Pose2D
 from robotapp.view import live as live_module
 from robotapp.view.config import ViewConfig
 from robotapp.view.live import TOPICS, LiveView
 from tests.test_view import scripted_view
-
-websockets = pytest.importorskip("websockets")
 
 SUBPROTOCOL = "foxglove.sdk.v1"  # the SDK's WebSocket subprotocol
 MESSAGE_DATA = 0x01  # binary opcode: [op u8][subscription id u32][log time u64][payload]

@@ -8,23 +8,19 @@ import sys
 import tomllib
 from pathlib import Path
 
+import imageio  # the 'view' extra, installed by make setup: a missing one fails here
 import numpy as np
 import pytest
 
-REASON = "the 'view' extra (opencv-python-headless, imageio, imageio-ffmpeg) is not installed"
-imageio = pytest.importorskip("imageio", reason=REASON)
-pytest.importorskip("imageio_ffmpeg", reason=REASON)
-pytest.importorskip("cv2", reason=REASON)
-
-from drivers.playback.recording import RecordingReader  # noqa: E402
-from drivers.sim.scenario import parse_scenario  # noqa: E402
-from drivers.types import CameraMount, DepthFrame, Intrinsics, Pose2D  # noqa: E402
-from robotapp import cli  # noqa: E402
-from robotapp.datasets.synth import RecordingSink, synthesise  # noqa: E402
-from robotapp.perception.encoding import jet_encode  # noqa: E402
-from robotapp.perception.pipeline import ProposalPipelineConfig  # noqa: E402
-from robotapp.perception.types import CLASSES, PeopleEstimate, TrackedPerson  # noqa: E402
-from robotapp.view.draw import (  # noqa: E402
+from drivers.playback.recording import RecordingReader
+from drivers.sim.scenario import parse_scenario
+from drivers.types import CameraMount, DepthFrame, Intrinsics, Pose2D
+from robotapp import cli
+from robotapp.datasets.synth import RecordingSink, synthesise
+from robotapp.perception.encoding import jet_encode
+from robotapp.perception.pipeline import ProposalPipelineConfig
+from robotapp.perception.types import CLASSES, PeopleEstimate, TrackedPerson
+from robotapp.view.draw import (
     ViewStyle,
     depth_box_to_view,
     draw_view,
@@ -32,17 +28,17 @@ from robotapp.view.draw import (  # noqa: E402
     view_layout,
     world_to_map,
 )
-from robotapp.view.errors import MissingExtraError, ViewError  # noqa: E402
-from robotapp.view.frame import (  # noqa: E402
+from robotapp.view.errors import MissingExtraError, ViewError
+from robotapp.view.frame import (
     ViewFrame,
     ViewState,
     events_origin,
     frame_event_time,
     load_events,
 )
-from robotapp.view.replay import replay  # noqa: E402
-from robotapp.view.video import VideoWriter  # noqa: E402
-from tests.helpers import SMALL_SENSOR  # noqa: E402
+from robotapp.view.replay import replay
+from robotapp.view.video import VideoWriter
+from tests.helpers import SMALL_SENSOR
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED_MODEL = ROOT / "models" / "detector.onnx"
