@@ -526,8 +526,11 @@ class App:
         people = len(self.latest_estimate.people) if self.latest_estimate else 0
         camera_bad = self.camera.stats.bad_frames + self.bad_frames
         base_link = getattr(self.base, "status_text", None)  # a real base's link state
+        device = getattr(self.camera, "state", None)  # a live camera's own link (kinect2)
+        device = f" (device {device})" if isinstance(device, str) and device != "ok" else ""
         return (
-            f"camera {self._camera_state}: {self.frames} frames, {self.mailbox.dropped} dropped, "
+            f"camera {self._camera_state}{device}: {self.frames} frames, "
+            f"{self.mailbox.dropped} dropped, "
             f"{camera_bad} bad | perception {stats.processed} done, "
             f"{stats.mean_latency_s * 1e3:.1f} ms, {stats.errors} errors | people {people} | "
             f"motion {self.governor.reason}, {self.governor.sent} commands, "

@@ -201,3 +201,19 @@ async def test_max_runtime_stops_cleanly(small_recording: Path) -> None:
     )
     assert await asyncio.wait_for(app.run(), 10) == 0
     assert "max_runtime_s" in app.stop_reason
+
+
+def test_the_status_line_shows_a_live_cameras_link_and_a_real_bases(
+    small_recording: Path,
+) -> None:
+    """A camera with its own link state (kinect2: "ok" / "reconnecting") and a base with a
+    status_text (the Robotino drivers) show in STATUS=; a playback camera adds nothing."""
+    app = App(config(f"camera.path={small_recording}"), notifier=Notifier({}))
+    assert "(device" not in app.status_line() and "| base" not in app.status_line()
+    app.camera.state = "reconnecting"  # type: ignore[attr-defined]
+    app.base.status_text = "reconnecting: connection refused"  # type: ignore[attr-defined]
+    line = app.status_line()
+    assert line.startswith("camera starting (device reconnecting): ")
+    assert line.endswith("| base reconnecting: connection refused")
+    app.camera.state = "ok"  # type: ignore[attr-defined]
+    assert "(device" not in app.status_line()

@@ -29,7 +29,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 SUMMARY = re.compile(
-    r"camera \w+: (?P<frames>\d+) frames, (?P<dropped>\d+) dropped.*?"
+    r"camera \w+[^:]*: (?P<frames>\d+) frames, (?P<dropped>\d+) dropped.*?"
     r"perception (?P<done>\d+) done, (?P<ms>[\d.]+) ms"
 )
 
