@@ -334,6 +334,7 @@ async def test_a_lasting_fault_is_logged_once_not_at_every_retry(
     base = make_base(robot)
     await base.open()
     caplog.set_level(logging.INFO, logger="drivers.robotino.rest")
+    caplog.clear()  # the opening "link ok" (captured when an earlier test left INFO on)
     try:
         robot.fail()
         await asyncio.sleep(0.5)
