@@ -15,7 +15,7 @@ from collections.abc import Awaitable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from drivers.types import BaseState, Velocity
+from robotapp.common.types import BaseState, Velocity
 from robotapp.perception.types import PeopleEstimate
 
 

@@ -27,9 +27,11 @@ from typing import Any, Protocol
 from statemachine import State, StateMachine
 
 from behaviors.behavior import Decision
-from drivers.options import option
-from drivers.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
-from robotapp.perception.types import CLASSES, PeopleEstimate, TrackedPerson
+from robotapp.common.classes import CLASSES
+from robotapp.common.geometry import relative_to
+from robotapp.common.options import option
+from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
+from robotapp.perception.types import PeopleEstimate, TrackedPerson
 
 #: The classes a visitor can be decided as (everything but background).
 PERSON_CLASSES: tuple[str, ...] = tuple(c for c in CLASSES if c != "background")
@@ -173,7 +175,7 @@ class GuidanceConfig:
     )
 
     def __post_init__(self) -> None:
-        # the message starts with the option's name (robotapp.config says where it came from)
+        # the message starts with the option's name (robotapp.runtime.config says where)
         if self.clear_m < self.obstacle_m:
             raise ValueError(
                 f"clear_m = {self.clear_m!r} must be at least obstacle_m = {self.obstacle_m!r}"
@@ -216,15 +218,6 @@ def _default_navigator() -> NavigatorLike:
 
 
 # -- what one estimate shows ----------------------------------------------------------
-
-
-def relative_to(pose: Pose2D, position: tuple[float, float]) -> tuple[float, float]:
-    """(distance m, bearing degrees) of a world ``position`` from ``pose``; bearing 0 is
-    straight ahead (the heading, the camera axis), positive to the left."""
-    dx, dy = position[0] - pose.x, position[1] - pose.y
-    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-    forward, left = c * dx + s * dy, -s * dx + c * dy
-    return math.hypot(forward, left), math.degrees(math.atan2(left, forward))
 
 
 @dataclass(frozen=True)
@@ -495,7 +488,7 @@ class GuidanceBehavior:
     or one reported with :meth:`set_fault` until it is cleared with ``set_fault(None)``.
     """
 
-    navigates = True  # takes a Navigator of [navigation] (robotapp.app.build_behavior)
+    navigates = True  # takes a Navigator of [navigation] (robotapp.runtime.app.build_behavior)
 
     def __init__(self, config: GuidanceConfig, navigator: NavigatorLike | None = None) -> None:
         self.config = config

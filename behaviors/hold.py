@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from behaviors.behavior import Decision
-from drivers.options import option
-from drivers.types import ZERO_VELOCITY, BaseState
+from robotapp.common.options import option
+from robotapp.common.types import ZERO_VELOCITY, BaseState
 from robotapp.perception.types import PeopleEstimate
 
 

@@ -9,7 +9,7 @@ was driven).
 :class:`Navigator` is a plain class: no asyncio, no clock (time comes in as ``now``),
 no drivers. Each :meth:`Navigator.step` takes the base's pose and the clearance ahead
 and returns one body-frame velocity request; the motion governor
-(:mod:`robotapp.governor`) still clamps speed and acceleration and stops the robot
+(:mod:`robotapp.runtime.governor`) still clamps speed and acceleration and stops the robot
 when it is not safe to move: navigation does not replace it.
 
 Control law, one step at time t_k (dt = t_k - t_{k-1}, at most ``MAX_DT_S``). The
@@ -64,8 +64,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.options import option
-from drivers.types import ZERO_VELOCITY, BaseState, Velocity
+from robotapp.common.options import option
+from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
 
 #: The goals :meth:`Navigator.start` accepts.
 GOALS: tuple[str, ...] = ("stairs", "elevator", "home")
@@ -149,7 +149,7 @@ class NavigationConfig:
     )
 
     def __post_init__(self) -> None:
-        # Messages start with the option's name (robotapp.config names the section and
+        # Messages start with the option's name (robotapp.runtime.config names the section and
         # where the value came from).
         for name in ("stairs_route", "elevator_route"):
             problem = _route_problem(getattr(self, name))

@@ -3,7 +3,7 @@
 Contract: ``await open()`` connects; ``await set_velocity(vx, vy, omega)`` sets the
 body-frame velocity (m/s, m/s, rad/s), which the caller must repeat at a fixed
 rate (a real Robotino stops after 200 ms without a command); ``await state()``
-returns a :class:`~drivers.types.BaseState`; ``await stop()`` commands zero
+returns a :class:`~robotapp.common.types.BaseState`; ``await stop()`` commands zero
 velocity at once; ``await close()`` stops and disconnects. A failure raises
 :class:`~drivers.errors.DriverError`. Only the motion governor calls
 ``set_velocity``.
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import abc
 
-from drivers.types import BaseState
+from robotapp.common.types import BaseState
 
 
 class MobileBase(abc.ABC):

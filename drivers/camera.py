@@ -1,10 +1,10 @@
 """The depth-camera interface.
 
 Contract: ``await start()`` opens the device; ``async for frame in camera`` yields
-:class:`~drivers.types.DepthFrame` objects until the source ends (a recording
+:class:`~robotapp.common.types.DepthFrame` objects until the source ends (a recording
 without loop) or ``stop()`` is called; ``await stop()`` releases the device and
 may be called more than once. A frame the driver cannot decode or that fails
-:func:`~drivers.types.depth_problem` is dropped, logged and counted in
+:func:`~robotapp.common.types.depth_problem` is dropped, logged and counted in
 ``stats`` rather than raised: one bad frame never ends the stream.
 """
 
@@ -15,7 +15,7 @@ from collections import Counter
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 
-from drivers.types import DepthFrame
+from robotapp.common.types import DepthFrame
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 Layers (each imports only those below it): composition (cli, app, config),
 behaviours (``behaviors/``), perception (``robotapp.perception``), tools
-(``robotapp.datasets``, later training and evaluation), hardware abstraction
+(``robotapp.tools.datasets``, later training and evaluation), hardware abstraction
 (``drivers/``).
 
 Importing the package limits OpenBLAS (numpy's BLAS) to one thread unless

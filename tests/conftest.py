@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drivers.playback.recording import RecordingWriter
-from drivers.types import CameraMount, Intrinsics, Pose2D
+from robotapp.common.types import CameraMount, Intrinsics, Pose2D
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -16,11 +16,11 @@ from drivers.sim.config import KinematicBaseConfig
 from drivers.sim.kinematic_base import SimBase
 from drivers.speech.config import LogSpeakerConfig
 from drivers.speech.log_speaker import LogSpeaker
-from drivers.types import CameraMount, DepthFrame, Intrinsics, Velocity
-from robotapp.app import App
-from robotapp.config import load_config
+from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Velocity
 from robotapp.perception.types import PeopleEstimate
-from robotapp.systemd import Notifier
+from robotapp.runtime.app import App
+from robotapp.runtime.config import load_config
+from robotapp.runtime.systemd import Notifier
 
 ROOT = Path(__file__).resolve().parents[1]
 INTR = Intrinsics(width=32, height=24, fx=30.0, fy=30.0, cx=15.5, cy=11.5)

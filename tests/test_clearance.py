@@ -12,11 +12,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from robotapp.bench import render_frames
 from robotapp.perception.clearance import corridor_clearance
-from robotapp.perception.detection_types import StageTimes
+from robotapp.perception.detection.types import StageTimes
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
-from robotapp.perception.untrained_model import build_untrained_model
+from robotapp.tools.bench.perception import render_frames
+from robotapp.tools.untrained_model import build_untrained_model
 
 CORRIDOR = {"half_width_m": 0.35, "min_height_m": 0.05, "max_height_m": 1.1, "max_range_m": 3.0}
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robotapp.config import ConfigError, load_config, parse_override, render_config
+from robotapp.runtime.config import ConfigError, load_config, parse_override, render_config
 
 ROOT = Path(__file__).resolve().parents[1]
 DRY_RUN = ROOT / "config" / "dry-run.toml"
@@ -153,6 +153,6 @@ scalars = st.one_of(
 @settings(max_examples=200, deadline=None)
 @given(value=st.one_of(scalars, st.lists(st.floats(-1e6, 1e6, width=32), max_size=4)))
 def test_override_values_round_trip_through_the_printed_form(value) -> None:
-    from robotapp.config import _fmt
+    from robotapp.runtime.config import _fmt
 
     assert parse_override(f"motion.rate_hz={_fmt(value)}")[2] == value

@@ -14,9 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers.playback.recording import RecordingWriter
-from drivers.sim.spec import PersonTruth
-from drivers.types import CameraMount, Intrinsics, Pose2D
-from robotapp.datasets.annotations import (
+from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+from robotapp.tools.datasets.annotations import (
     Annotation,
     DatasetError,
     DatasetReader,
@@ -24,7 +23,7 @@ from robotapp.datasets.annotations import (
     from_mobilityaids_class,
     to_mobilityaids_class,
 )
-from robotapp.datasets.mobilityaids import (
+from robotapp.tools.datasets.mobilityaids import (
     MobilityAidsReader,
     MobilityAidsWriter,
     depth_jet_image,
@@ -35,11 +34,12 @@ from robotapp.datasets.mobilityaids import (
     read_annotation_file,
     stamp_from_name,
 )
-from robotapp.datasets.recording_dataset import (
+from robotapp.tools.datasets.recording_dataset import (
     RecordingDataset,
     truth_from_json,
     truth_to_json,
 )
+from robotapp.world.spec import PersonTruth
 
 QHD = Intrinsics(width=960, height=540, fx=540.686, fy=540.686, cx=479.75, cy=269.75)
 SMALL = Intrinsics(width=64, height=48, fx=50.0, fy=50.0, cx=31.5, cy=23.5)

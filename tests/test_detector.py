@@ -12,9 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.types import Intrinsics
-from robotapp.perception.detection_types import RoiSet, Segment
-from robotapp.perception.detector import (
+from robotapp.common.classes import CLASSES
+from robotapp.common.types import Intrinsics
+from robotapp.perception.detection.detector import (
     Detector,
     DetectorConfig,
     box_iou,
@@ -24,9 +24,9 @@ from robotapp.perception.detector import (
     place,
     resize_nearest,
 )
-from robotapp.perception.model_meta import ModelError, ModelMeta
-from robotapp.perception.types import CLASSES
-from robotapp.perception.untrained_model import build_untrained_model, untrained_meta
+from robotapp.perception.detection.model_meta import ModelError, ModelMeta
+from robotapp.perception.detection.types import RoiSet, Segment
+from robotapp.tools.untrained_model import build_untrained_model, untrained_meta
 
 H, W = 540, 960  # depth image (qHD)
 

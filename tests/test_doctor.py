@@ -15,10 +15,10 @@ from drivers import factory
 from drivers.base import MobileBase
 from drivers.camera import DepthCamera
 from drivers.errors import DriverError
-from drivers.types import BaseState, DepthFrame, Pose2D, Velocity
 from robotapp import cli
 from robotapp import config as config_module
-from robotapp.doctor import check_base, check_camera
+from robotapp.common.types import BaseState, DepthFrame, Pose2D, Velocity
+from robotapp.runtime.doctor import check_base, check_camera
 
 ROOT = Path(__file__).resolve().parents[1]
 DRY_RUN = str(ROOT / "config" / "dry-run.toml")

@@ -8,16 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.types import CameraMount, DepthFrame, Intrinsics, Pose2D
 from robotapp.cli import main
-from robotapp.datasets.dataset_synth import synth_dataset
-from robotapp.evaluation import estimate_params as ep
-from robotapp.evaluation.run import expand_input, open_source
-from robotapp.perception.hmm import ClassModel
+from robotapp.common.classes import CLASSES
+from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
-from robotapp.perception.tracker import Tracker
-from robotapp.perception.tracking_params import TrackingParams, generic_params
-from robotapp.perception.types import CLASSES
+from robotapp.perception.tracking.hmm import ClassModel
+from robotapp.perception.tracking.params import TrackingParams, generic_params
+from robotapp.perception.tracking.tracker import Tracker
+from robotapp.tools.datasets.dataset_synth import synth_dataset
+from robotapp.tools.evaluation import estimate_params as ep
+from robotapp.tools.evaluation.run import expand_input, open_source
 
 from .conftest import ROOT
 

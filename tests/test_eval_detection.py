@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from robotapp.evaluation.detection import (
+from robotapp.common.classes import PERSON_CLASSES
+from robotapp.tools.evaluation.detection import (
     average_precision,
     by_distance,
     confusion_matrix,
@@ -17,7 +18,7 @@ from robotapp.evaluation.detection import (
     mean_ap,
     within_distance,
 )
-from robotapp.evaluation.types import EVAL_CLASSES, GtBox, Hypothesis
+from robotapp.tools.evaluation.types import GtBox, Hypothesis
 
 H = 40.0  # box height, above MIN_HEIGHT_PX
 
@@ -35,7 +36,7 @@ def scene(n_frames: int = 20, seed: int = 0) -> list[GtBox]:
     rng = np.random.default_rng(seed)
     out = []
     for f in range(n_frames):
-        for k, c in enumerate(EVAL_CLASSES):
+        for k, c in enumerate(PERSON_CLASSES):
             x = 100.0 * k + float(rng.uniform(0, 50))
             out.append(GtBox(f, c, box(x, 20.0, 10.0, 60.0), distance_m=1.0 + k))
     return out
@@ -92,7 +93,7 @@ def test_no_ground_truth_is_nan_and_left_out_of_map() -> None:
     assert math.isnan(r.ap) and r.n_gt == 0
     m = mean_ap(gts, hyps)
     assert m.map == pytest.approx(5.0 / 6.0)
-    assert all(math.isnan(m.ap[c]) for c in EVAL_CLASSES if c != "pedestrian")
+    assert all(math.isnan(m.ap[c]) for c in PERSON_CLASSES if c != "pedestrian")
     assert math.isnan(mean_ap([], hyps).map)
 
 
@@ -162,7 +163,7 @@ def test_oracle_relabelled_walker_as_crutches() -> None:
     assert m.ap["walker"] == 0.0
     assert m.ap["pedestrian"] == pytest.approx(1.0)
     cm = confusion_matrix(gts, hyps)
-    w, c = 1 + EVAL_CLASSES.index("walker"), 1 + EVAL_CLASSES.index("crutches")
+    w, c = 1 + PERSON_CLASSES.index("walker"), 1 + PERSON_CLASSES.index("crutches")
     assert cm[w].sum() == 20 and cm[w, c] == 20
     assert cm[c, c] == 20 and cm[0].sum() == 0 and cm[:, 0].sum() == 0
     fw = framework_eval(gts, hyps)
@@ -244,7 +245,7 @@ def test_framework_hungarian_one_hypothesis_one_ground_truth() -> None:
     fw = framework_eval(gts, [Hypothesis(0, "crutches", box(2), 0.5)])
     assert fw.n_tp["crutches"] == 1 and fw.recall == pytest.approx(0.5)
     cm = confusion_matrix(gts, [Hypothesis(0, "crutches", box(2), 0.5)])
-    c = 1 + EVAL_CLASSES.index("crutches")
+    c = 1 + PERSON_CLASSES.index("crutches")
     assert cm[c, c] == 1 and cm[c, 0] == 1
 
 

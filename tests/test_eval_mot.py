@@ -1,4 +1,4 @@
-"""CLEAR MOT (robotapp.evaluation.mot): closed-form oracles, and agreement with py-motmetrics
+"""CLEAR MOT (robotapp.tools.evaluation.mot): closed-form oracles, and agreement with py-motmetrics
 on synthetic people-tracking sequences (noise, drops, false positives, identity swaps,
 tracks that come back with a new id)."""
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import cdist
 
-from robotapp.evaluation.mot import MotFrame, clear_mot
+from robotapp.tools.evaluation.mot import MotFrame, clear_mot
 
 RADIUS = 0.5
 

@@ -7,15 +7,15 @@ from pathlib import Path
 
 import pytest
 
-from robotapp.evaluation import paper
-from robotapp.evaluation.report import (
+from robotapp.common.classes import PERSON_CLASSES
+from robotapp.tools.evaluation import paper
+from robotapp.tools.evaluation.report import (
     FIGURES,
     NA,
     UNTRAINED_WARNING,
     write_bench_report,
     write_report,
 )
-from robotapp.evaluation.types import EVAL_CLASSES
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -24,7 +24,7 @@ def _fake_result(trained: bool = True) -> dict:
     recall = [i / 10 for i in range(11)]
     curves = {
         c: {"precision": [1.0 - 0.05 * i for i in range(11)], "recall": recall}
-        for c in EVAL_CLASSES
+        for c in PERSON_CLASSES
     }
     curves["walker"] = {"precision": [], "recall": []}
     matrix = [[0, 3, 1, 0, 0, 2]]
@@ -63,7 +63,7 @@ def _fake_result(trained: bool = True) -> dict:
             "10": 0.5105,
         },
         "confusion": {
-            "classes": ["background", *EVAL_CLASSES],
+            "classes": ["background", *PERSON_CLASSES],
             "matrix": matrix,
         },
         "frames": 1200,

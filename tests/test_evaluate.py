@@ -7,8 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from robotapp.evaluation import run as evaluation_run
-from robotapp.evaluation.run import (
+from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
+from robotapp.perception.tracking.params import generic_params
+from robotapp.perception.tracking.tracker import TrackerConfig
+from robotapp.tools.evaluation import run as evaluation_run
+from robotapp.tools.evaluation.run import (
     TRACK_SETS,
     Collected,
     collect,
@@ -16,11 +19,8 @@ from robotapp.evaluation.run import (
     score,
     tracker_config,
 )
-from robotapp.evaluation.types import GtBox, Hypothesis
-from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
-from robotapp.perception.tracker import TrackerConfig
-from robotapp.perception.tracking_params import generic_params
-from robotapp.perception.untrained_model import build_untrained_model
+from robotapp.tools.evaluation.types import GtBox, Hypothesis
+from robotapp.tools.untrained_model import build_untrained_model
 from tests.helpers import SMALL_SENSOR, run_robotapp
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -234,7 +234,7 @@ def test_sources_do_not_leak_tracks_into_each_other(tracked_twice) -> None:
 
 
 def test_mobilityaids_data_gives_no_mot(tmp_path: Path, shipped_pipeline) -> None:
-    from robotapp.datasets.dataset_synth import synth_dataset
+    from robotapp.tools.datasets.dataset_synth import synth_dataset
 
     data = tmp_path / "ma"
     synth_dataset(data, frames=3, seed=4, workers=1, frames_per_scene=3, fmt="mobilityaids")

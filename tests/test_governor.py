@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 from drivers.errors import DriverError
 from drivers.sim.config import KinematicBaseConfig
 from drivers.sim.kinematic_base import SimBase
-from drivers.types import BaseState, Pose2D, Velocity
-from robotapp.governor import MotionConfig, MotionGovernor, limit
+from robotapp.common.types import BaseState, Pose2D, Velocity
+from robotapp.runtime.governor import MotionConfig, MotionGovernor, limit
 from tests.helpers import ManualClock
 
 

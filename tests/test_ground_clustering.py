@@ -1,5 +1,5 @@
 """Geometry, ground removal and clustering of the region proposals (paper III-A, steps 1-3),
-checked on frames rendered by the simulator (drivers.sim.render) with ground truth."""
+checked on frames rendered by the simulator (robotapp.world.render) with ground truth."""
 
 from __future__ import annotations
 
@@ -9,21 +9,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.sim.camera_model import camera_pose
-from drivers.sim.render import DepthRenderer, RenderResult
-from drivers.sim.spec import PersonState, SensorSpec, WallSpec
-from drivers.types import CameraMount, Intrinsics, Pose2D
-from robotapp.perception.clustering import ClusterConfig, cluster
-from robotapp.perception.geometry import (
+from robotapp.common.geometry import (
     backproject,
-    base_to_world_matrix,
+    base_from_optical,
     floor_plane_from_mount,
     height_above_plane,
-    optical_to_base_matrix,
     project,
     transform,
+    world_from_base,
+    world_from_optical,
 )
-from robotapp.perception.ground import GroundConfig, plane_angle_deg, remove_ground
+from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+from robotapp.perception.detection.clustering import ClusterConfig, cluster
+from robotapp.perception.detection.ground import GroundConfig, plane_angle_deg, remove_ground
+from robotapp.world.render import DepthRenderer, RenderResult
+from robotapp.world.spec import PersonState, SensorSpec, WallSpec
 
 ORIGIN = Pose2D()
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
@@ -72,13 +72,13 @@ def segments_of(result: RenderResult, spec: SensorSpec, method: str, step: int =
     ],
 )
 def test_transforms_agree_with_the_simulator(mount: CameraMount) -> None:
-    rot, t = optical_to_base_matrix(mount)
-    sim_rot, sim_c = camera_pose(ORIGIN, mount)
+    rot, t = base_from_optical(mount)
+    sim_rot, sim_c = world_from_optical(ORIGIN, mount)
     np.testing.assert_allclose(rot, sim_rot, atol=1e-12)
     np.testing.assert_allclose(t, sim_c, atol=1e-12)
     odom = Pose2D(1.5, -2.0, 0.7)
-    rw, tw = base_to_world_matrix(odom)
-    sim_rot, sim_c = camera_pose(odom, mount)
+    rw, tw = world_from_base(odom)
+    sim_rot, sim_c = world_from_optical(odom, mount)
     np.testing.assert_allclose(rw @ rot, sim_rot, atol=1e-12)
     np.testing.assert_allclose(rw @ t + tw, sim_c, atol=1e-12)
     n, d = floor_plane_from_mount(mount)
@@ -95,10 +95,10 @@ def test_rendered_floor_lands_on_z0(pitch: float, x: float) -> None:
     mount, intr = spec.mount(), spec.intrinsics()
     pts, pix = backproject(result.depth_m, intr, step=3)
     assert len(pts) > 1000 and (pix % 3 == 0).all()
-    base = transform(pts, *optical_to_base_matrix(mount))
+    base = transform(pts, *base_from_optical(mount))
     assert np.abs(base[:, 2]).max() < 2e-3
     assert np.abs(height_above_plane(pts, floor_plane_from_mount(mount))).max() < 2e-3
-    world = transform(base, *base_to_world_matrix(odom))
+    world = transform(base, *world_from_base(odom))
     rot, c = result.camera_rotation, result.camera_position
     np.testing.assert_allclose(world, pts.astype(np.float64) @ rot.T + c, atol=1e-3)
     u, v = project(pts, intr)
@@ -144,7 +144,7 @@ def test_wall_at_one_metre_is_never_the_floor(pitch: float) -> None:
     assert plane_angle_deg(g.plane[0], n_c) < 5.0
     if not g.accepted:
         assert "calibrated" in g.reason
-    base = transform(pts, *optical_to_base_matrix(mount))
+    base = transform(pts, *base_from_optical(mount))
     on_wall = (base[:, 0] > 0.9) & (base[:, 2] > 0.15) & (base[:, 2] < 2.0)
     assert on_wall.sum() > 1000
     assert g.keep_mask[on_wall].all()
@@ -187,7 +187,7 @@ def test_five_people_five_segments(method: str) -> None:
         assert abs(x1 - vb[0]) < 30 and abs(x2 - vb[2]) < 30
         np.testing.assert_allclose(
             s.centroid_base,
-            transform(np.array([s.centroid_optical]), *optical_to_base_matrix(spec.mount()))[0],
+            transform(np.array([s.centroid_optical]), *base_from_optical(spec.mount()))[0],
             atol=1e-6,
         )
     assert len(found) == 5
@@ -298,7 +298,7 @@ def test_a_person_by_a_wall_is_a_segment_of_their_own(gap: float) -> None:
 
 
 def test_far_people_need_fewer_points() -> None:
-    from robotapp.perception.clustering import min_points
+    from robotapp.perception.detection.clustering import min_points
 
     cfg = ClusterConfig()
     assert min_points(cfg, np.array([2.0, 6.0]))[0] == cfg.min_points

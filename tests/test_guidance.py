@@ -14,8 +14,9 @@ import pytest
 from behaviors.behavior import Decision
 from behaviors.guidance import GuidanceBehavior, GuidanceConfig, relative_to
 from behaviors.registry import BEHAVIORS
-from drivers.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
-from robotapp.perception.types import CLASSES, PeopleEstimate, TrackedPerson
+from robotapp.common.classes import CLASSES
+from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
+from robotapp.perception.types import PeopleEstimate, TrackedPerson
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 1 / 15  # the paper's frame rate
@@ -605,7 +606,7 @@ async def test_empty_texts_are_silent() -> None:
 
 
 def test_registered_as_kind_guidance_with_its_options(tmp_path: Path) -> None:
-    from robotapp.config import ConfigError, config_from_dict, render_config
+    from robotapp.runtime.config import ConfigError, config_from_dict, render_config
 
     assert BEHAVIORS["guidance"] == (GuidanceConfig, GuidanceBehavior)
     data = {"guidance": {"kind": "guidance", "speed_walker_mps": 0.25, "wait_s": 3}}

@@ -1,4 +1,4 @@
-"""The class HMM (robotapp/perception/hmm.py): the forward recursion against a brute-force
+"""The class HMM (robotapp/perception/tracking/hmm.py): the forward recursion against a brute-force
 sum over every hidden path, and what it does with a flickering detector."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from robotapp.perception.hmm import ClassModel
+from robotapp.perception.tracking.hmm import ClassModel
 
 
 def _stochastic(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:

@@ -22,9 +22,9 @@ from drivers.errors import DriverError, DriverUnavailable
 from drivers.kinect2 import registration as reg
 from drivers.kinect2.camera import Kinect2Camera
 from drivers.kinect2.config import Kinect2CameraConfig
-from drivers.types import DepthFrame, Intrinsics, Pose2D, depth_problem
 from robotapp import cli
-from robotapp.config import ConfigError, load_config
+from robotapp.common.types import DepthFrame, Intrinsics, Pose2D, depth_problem
+from robotapp.runtime.config import ConfigError, load_config
 
 # A Kinect v2's parameters as the device reports them (native, mirrored image).
 COLOR = reg.CameraParams(fx=1060.7, fy=1061.2, cx=955.3, cy=542.9)

@@ -39,7 +39,7 @@ def test_perception_has_no_asyncio_files_sockets_or_clocks() -> None:
     forbidden = (
         "asyncio",
         "socket",
-        "robotapp.app",
+        "robotapp.runtime.app",
         "robotapp.cli",
         "behaviors",
         "drivers.clock",
@@ -62,9 +62,9 @@ def test_behaviours_do_not_touch_drivers_internals_or_the_composition() -> None:
         "drivers.playback",
         "drivers.sim",
         "drivers.speech",
-        "robotapp.app",
+        "robotapp.runtime.app",
         "robotapp.cli",
-        "robotapp.config",
+        "robotapp.runtime.config",
         "asyncio",
         "socket",
     )
@@ -72,11 +72,13 @@ def test_behaviours_do_not_touch_drivers_internals_or_the_composition() -> None:
 
 
 def test_tools_do_not_import_the_live_loop() -> None:
-    assert offenders("robotapp/datasets", ("robotapp.app", "robotapp.cli", "behaviors")) == []
+    assert (
+        offenders("robotapp/datasets", ("robotapp.runtime.app", "robotapp.cli", "behaviors")) == []
+    )
 
 
 def test_training_is_a_tool_outside_the_live_loop() -> None:
-    forbidden = ("robotapp.app", "robotapp.cli", "behaviors", "drivers.factory", "asyncio")
+    forbidden = ("robotapp.runtime.app", "robotapp.cli", "behaviors", "drivers.factory", "asyncio")
     assert offenders("robotapp/train", forbidden) == []
     # torch is optional (extra 'train'): only the training package and the CLI's lazy
     # import of it may need it
@@ -87,14 +89,20 @@ def test_training_is_a_tool_outside_the_live_loop() -> None:
         "robotapp/datasets",
         "robotapp/evaluation",
     ):
-        assert offenders(folder, ("torch", "robotapp.train")) == [], folder
+        assert offenders(folder, ("torch", "robotapp.tools.train")) == [], folder
 
 
 def test_the_operator_view_draws_and_serves_but_never_drives() -> None:
     """robotapp/view: called by the composition (app, cli) and the replay; it reads
     behaviours' config and perception's types, but never the loop, the drivers' factory or
     a driver of its own (it sends nothing to the robot)."""
-    forbidden = ("robotapp.app", "robotapp.cli", "drivers.factory", "drivers.robotino", "asyncio")
+    forbidden = (
+        "robotapp.runtime.app",
+        "robotapp.cli",
+        "drivers.factory",
+        "drivers.robotino",
+        "asyncio",
+    )
     found = offenders("robotapp/view", forbidden)
     # the benchmark alone runs a client event loop (it is a tool run by hand, not the app)
-    assert [f for f in found if not f.startswith("robotapp/view/bench.py")] == []
+    assert [f for f in found if not f.startswith("robotapp/tools/bench/view.py")] == []

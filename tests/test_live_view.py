@@ -12,7 +12,7 @@ import imageio.v3 as iio
 import pytest
 import websockets  # the dev extra's Foxglove client
 
-from drivers.types import Pose2D
+from robotapp.common.types import Pose2D
 from robotapp.view import live as live_module
 from robotapp.view.config import ViewConfig
 from robotapp.view.live import TOPICS, LiveView

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from drivers.sim.motion import (
+from robotapp.common.types import Pose2D
+from robotapp.world.motion import (
     FOLLOW_DISTANCE_M,
     PeopleMotion,
     gait_phase,
@@ -18,9 +19,8 @@ from drivers.sim.motion import (
     robot_pose_open_loop,
     stride_length,
 )
-from drivers.sim.scenario import load_scenario
-from drivers.sim.spec import PersonSpec, PersonState, RobotSpec, Scenario
-from drivers.types import Pose2D
+from robotapp.world.scenario import load_scenario
+from robotapp.world.spec import PersonSpec, PersonState, RobotSpec, Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"

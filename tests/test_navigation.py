@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from behaviors.navigation import HELD_MPS, NavigationConfig, Navigator, NavStep
-from drivers.types import BaseState, Pose2D, Velocity
-from robotapp.config import ConfigError, config_from_dict
-from robotapp.governor import MotionConfig, limit
+from robotapp.common.types import BaseState, Pose2D, Velocity
+from robotapp.runtime.config import ConfigError, config_from_dict
+from robotapp.runtime.governor import MotionConfig, limit
 
 DT = 0.1
 ROBOT_RADIUS = 0.225  # Robotino 3
@@ -281,7 +281,7 @@ def test_the_default_routes_keep_clear_of_the_bundled_worlds(scenario: Path) -> 
     0.6 m from the base's centre (outside the 0.35 m clearance corridor to either side),
     and at a goal, where the robot turns on the spot, farther than the stop distance
     plus 0.2 m in every direction."""
-    from drivers.sim.scenario import load_scenario
+    from robotapp.world.scenario import load_scenario
 
     world = load_scenario(scenario)
     cfg = NavigationConfig()

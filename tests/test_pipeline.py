@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.sim.render import DepthRenderer
-from drivers.sim.spec import PersonState, SensorSpec, WallSpec
-from drivers.types import CameraMount, DepthFrame, Intrinsics, Pose2D
-from robotapp.bench import render_frames
+from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
-from robotapp.perception.untrained_model import build_untrained_model
+from robotapp.tools.bench.perception import render_frames
+from robotapp.tools.untrained_model import build_untrained_model
+from robotapp.world.render import DepthRenderer
+from robotapp.world.spec import PersonState, SensorSpec, WallSpec
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ def test_a_512x424_frame_with_its_own_intrinsics(pipeline: ProposalPipeline) -> 
 
 
 def test_proposals_config_needs_a_model(tmp_path: Path) -> None:
-    from robotapp.config import ConfigError, load_config
+    from robotapp.runtime.config import ConfigError, load_config
 
     root = Path(__file__).resolve().parents[1]
     with pytest.raises(ConfigError, match="model is required"):
@@ -110,8 +110,8 @@ def test_proposals_config_needs_a_model(tmp_path: Path) -> None:
 def test_encoding_the_resized_depth_gives_the_same_scores(
     pipeline: ProposalPipeline, five_people: DepthFrame
 ) -> None:
-    from robotapp.perception.detector import resize_nearest
-    from robotapp.perception.encoding import jet_encode
+    from robotapp.perception.detection.detector import resize_nearest
+    from robotapp.perception.detection.encoding import jet_encode
 
     result = pipeline.run(five_people)
     meta = pipeline.detector.meta

@@ -18,7 +18,7 @@ from drivers.playback import recording as rec
 from drivers.playback.camera import PlaybackCamera
 from drivers.playback.config import PlaybackCameraConfig
 from drivers.playback.recording import RecordingWriter
-from drivers.types import CameraMount, DepthFrame, Intrinsics, Pose2D
+from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D
 
 INTR = Intrinsics(width=64, height=48, fx=50.0, fy=50.0, cx=31.5, cy=23.5)
 MOUNT = CameraMount(z=0.9, pitch=0.1)

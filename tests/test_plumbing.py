@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from drivers.clock import MonotonicClock
-from drivers.types import CameraMount, DepthFrame, Intrinsics
-from robotapp.mailbox import LatestMailbox
+from robotapp.common.types import CameraMount, DepthFrame, Intrinsics
 from robotapp.perception.passthrough import PassThroughPipeline
-from robotapp.systemd import Notifier
-from robotapp.worker import PerceptionWorker
+from robotapp.runtime.mailbox import LatestMailbox
+from robotapp.runtime.systemd import Notifier
+from robotapp.runtime.worker import PerceptionWorker
 
 
 def test_mailbox_keeps_only_the_latest_and_counts_drops() -> None:

@@ -7,12 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from drivers.sim.bench import bench_render
-from drivers.sim.bodies import person_mesh
-from drivers.sim.noise import edge_band_px
-from drivers.sim.render import DepthRenderer, RenderResult
-from drivers.sim.spec import PERSON_CLASSES, BoxSpec, PersonState, SensorSpec, WallSpec
-from drivers.types import Pose2D
+from robotapp.common.classes import PERSON_CLASSES
+from robotapp.common.types import Pose2D
+from robotapp.tools.bench.render import bench_render
+from robotapp.world.bodies import person_mesh
+from robotapp.world.noise import edge_band_px
+from robotapp.world.render import DepthRenderer, RenderResult
+from robotapp.world.spec import BoxSpec, PersonState, SensorSpec, WallSpec
 
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
 FACING_CAMERA = math.pi  # a person on the +x axis facing the robot at the origin

@@ -42,7 +42,7 @@ from drivers.robotino.serial_protocol import (
     set_emergency_bumper,
     set_motor_speed,
 )
-from drivers.types import Pose2D, Velocity
+from robotapp.common.types import Pose2D, Velocity
 
 # -- strategies ----------------------------------------------------------------------
 

@@ -24,9 +24,9 @@ from drivers.errors import DriverError
 from drivers.robotino.fake_rest_server import BUMPER, ODOMETRY, FakeRobotino, integrate
 from drivers.robotino.rest import RobotinoRestBase, parse_bumper, parse_odometry
 from drivers.robotino.rest_config import RobotinoRestConfig
-from drivers.types import Velocity
-from robotapp.config import ConfigError, config_from_dict, load_config
-from robotapp.governor import MotionConfig, MotionGovernor
+from robotapp.common.types import Velocity
+from robotapp.runtime.config import ConfigError, config_from_dict, load_config
+from robotapp.runtime.governor import MotionConfig, MotionGovernor
 from tests.conftest import write_small_recording
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.sim.scenario import ScenarioError, load_scenario, parse_scenario
-from drivers.sim.spec import (
-    PERSON_CLASSES,
+from robotapp.common.classes import PERSON_CLASSES
+from robotapp.world.scenario import ScenarioError, load_scenario, parse_scenario
+from robotapp.world.spec import (
     THEN_CHOICES,
     BoxSpec,
     PersonSpec,

@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from drivers.sim.motion import PeopleMotion, robot_pose_open_loop
-from drivers.sim.render import DepthRenderer
-from drivers.sim.scenario import load_scenario
-from drivers.types import DepthFrame
+from robotapp.common.classes import CLASSES
+from robotapp.common.types import DepthFrame
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
-from robotapp.perception.types import CLASSES
+from robotapp.world.motion import PeopleMotion, robot_pose_open_loop
+from robotapp.world.render import DepthRenderer
+from robotapp.world.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "detector.onnx"

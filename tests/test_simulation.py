@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from drivers.clock import VirtualClock
-from robotapp.app import App
-from robotapp.config import ConfigError, load_config
-from robotapp.systemd import Notifier
+from robotapp.runtime.app import App
+from robotapp.runtime.config import ConfigError, load_config
+from robotapp.runtime.systemd import Notifier
 from tests.helpers import SMALL_SENSOR
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -139,7 +139,7 @@ def test_simulate_command_and_bad_scenario(tmp_path: Path) -> None:
 
 
 async def test_the_proposal_pipeline_runs_in_the_app_worker(tmp_path: Path) -> None:
-    from robotapp.perception.untrained_model import build_untrained_model
+    from robotapp.tools.untrained_model import build_untrained_model
 
     model = build_untrained_model(tmp_path / "untrained.onnx")
     app = sim_app(

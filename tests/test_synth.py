@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from robotapp.datasets.dataset_synth import synth_dataset
-from robotapp.datasets.mobilityaids import MobilityAidsReader
-from robotapp.datasets.recording_dataset import RecordingDataset
+from robotapp.tools.datasets.dataset_synth import synth_dataset
+from robotapp.tools.datasets.mobilityaids import MobilityAidsReader
+from robotapp.tools.datasets.recording_dataset import RecordingDataset
 from tests.helpers import SMALL_SENSOR, run_robotapp
 
 ROOT = Path(__file__).resolve().parents[1]

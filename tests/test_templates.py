@@ -8,10 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from drivers.types import CameraMount, Intrinsics
-from robotapp.perception.detection_types import RoiSet, Segment
-from robotapp.perception.encoding import INVALID_RGB, JET_LUT, jet_encode, to_network_input
-from robotapp.perception.templates import TemplateConfig, dsw_rois, local_templates
+from robotapp.common.types import CameraMount, Intrinsics
+from robotapp.perception.detection.encoding import (
+    INVALID_RGB,
+    JET_LUT,
+    jet_encode,
+    to_network_input,
+)
+from robotapp.perception.detection.templates import TemplateConfig, dsw_rois, local_templates
+from robotapp.perception.detection.types import RoiSet, Segment
 
 QHD = Intrinsics.kinect2_qhd()
 KINECT_IR = Intrinsics(width=512, height=424, fx=365.5, fy=365.5, cx=255.5, cy=211.5)
@@ -235,7 +240,7 @@ def test_dsw_bottoms_sit_on_the_floor_line() -> None:
 
 
 def test_lut_is_the_dataset_writers_opencv_jet() -> None:
-    from robotapp.datasets.mobilityaids import jet_colormap
+    from robotapp.tools.datasets.mobilityaids import jet_colormap
 
     np.testing.assert_array_equal(JET_LUT, jet_colormap())
     assert tuple(JET_LUT[0]) == (0, 0, 128) and tuple(JET_LUT[255]) == (128, 0, 0)

@@ -1,4 +1,4 @@
-"""The tracker (robotapp/perception/tracker.py) on scripted detections.
+"""The tracker (robotapp/perception/tracking/tracker.py) on scripted detections.
 
 One test per mistake in the public code of the method (../shared/specs/perception.md,
 last section), each of which would fail on that code:
@@ -25,12 +25,13 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from drivers.types import CameraMount, DepthFrame, Intrinsics, Pose2D
-from robotapp.config import ConfigError, config_from_dict
-from robotapp.perception.detection_types import Detection
-from robotapp.perception.field_of_view import FieldOfView, world_to_optical
-from robotapp.perception.tracker import Tracker, TrackerConfig
-from robotapp.perception.tracking_params import generic_params
+from robotapp.common.geometry import world_to_optical
+from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D
+from robotapp.perception.detection.types import Detection
+from robotapp.perception.tracking.field_of_view import FieldOfView
+from robotapp.perception.tracking.params import generic_params
+from robotapp.perception.tracking.tracker import Tracker, TrackerConfig
+from robotapp.runtime.config import ConfigError, config_from_dict
 
 QHD = Intrinsics.kinect2_qhd()
 MOUNT = CameraMount(z=1.0)

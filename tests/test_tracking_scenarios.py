@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.types import DepthFrame, Pose2D
-from robotapp.evaluation.mot import MotFrame, clear_mot
-from robotapp.evaluation.run import open_source
+from robotapp.common.types import DepthFrame, Pose2D
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
-from robotapp.perception.tracker import TrackerConfig
+from robotapp.perception.tracking.tracker import TrackerConfig
 from robotapp.perception.types import TrackedPerson
+from robotapp.tools.evaluation.mot import MotFrame, clear_mot
+from robotapp.tools.evaluation.run import open_source
 from tests.helpers import ROOT
 
 MODEL = ROOT / "models" / "detector.onnx"

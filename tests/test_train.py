@@ -19,21 +19,24 @@ from onnx import TensorProto, helper
 
 torch = pytest.importorskip("torch", reason="the 'train' extra (torch) is not installed")
 
-from robotapp.datasets.dataset_synth import synth_dataset  # noqa: E402
-from robotapp.perception.detector import (  # noqa: E402
+from robotapp.perception.detection.detector import (  # noqa: E402
     Detector,
     DetectorConfig,
     box_iou,
     decode_deltas,
 )
-from robotapp.perception.model_meta import ModelMeta  # noqa: E402
-from robotapp.perception.untrained_model import BBOX_MEANS, BBOX_STDS  # noqa: E402
-from robotapp.train.data import TrainDataError, find_sources  # noqa: E402
-from robotapp.train.export import to_onnx  # noqa: E402
-from robotapp.train.network import FastRCNN, count_layers  # noqa: E402
-from robotapp.train.roi_align import roi_align  # noqa: E402
-from robotapp.train.sampling import SamplingConfig, box_targets, sample_rois  # noqa: E402
-from robotapp.train.trainer import TrainConfig, fast_rcnn_loss, model_meta  # noqa: E402
+from robotapp.perception.detection.model_meta import (  # noqa: E402
+    BBOX_MEANS,
+    BBOX_STDS,
+    ModelMeta,
+)
+from robotapp.tools.datasets.dataset_synth import synth_dataset  # noqa: E402
+from robotapp.tools.train.data import TrainDataError, find_sources  # noqa: E402
+from robotapp.tools.train.export import to_onnx  # noqa: E402
+from robotapp.tools.train.network import FastRCNN, count_layers  # noqa: E402
+from robotapp.tools.train.roi_align import roi_align  # noqa: E402
+from robotapp.tools.train.sampling import SamplingConfig, box_targets, sample_rois  # noqa: E402
+from robotapp.tools.train.trainer import TrainConfig, fast_rcnn_loss, model_meta  # noqa: E402
 from tests.helpers import ROOT, run_robotapp  # noqa: E402
 
 
@@ -241,7 +244,7 @@ def test_train_writes_a_model_the_pipeline_loads_and_a_checkpoint(
 
 
 def test_resume_continues_exactly_where_the_run_stopped(tiny: Path, tmp_path: Path) -> None:
-    from robotapp.train.trainer import train
+    from robotapp.tools.train.trainer import train
 
     cfg = TrainConfig(iterations=4, rois_per_batch=32, val_every=100, checkpoint_every=2)
     train([str(tiny)], tmp_path / "a.onnx", cfg)
@@ -291,7 +294,7 @@ def test_bad_data_paths_are_named(tmp_path: Path) -> None:
 
 
 def test_resume_from_a_foreign_checkpoint_is_refused_clearly(tiny: Path, tmp_path: Path) -> None:
-    from robotapp.train.trainer import CheckpointError, train
+    from robotapp.tools.train.trainer import CheckpointError, train
 
     ck = tmp_path / "ck"
     ck.mkdir()
@@ -304,7 +307,7 @@ def test_resume_from_a_foreign_checkpoint_is_refused_clearly(tiny: Path, tmp_pat
 
 
 def test_init_fine_tunes_from_the_weights_of_a_checkpoint(tiny: Path, tmp_path: Path) -> None:
-    from robotapp.train.trainer import CheckpointError, train
+    from robotapp.tools.train.trainer import CheckpointError, train
 
     cfg = TrainConfig(iterations=2, rois_per_batch=16, val_every=100)
     train([str(tiny)], tmp_path / "a.onnx", cfg)

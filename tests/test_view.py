@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 
 from drivers.playback.recording import RecordingReader
-from drivers.sim.scenario import parse_scenario
-from drivers.types import CameraMount, DepthFrame, Intrinsics, Pose2D
 from robotapp import cli
-from robotapp.datasets.synth import RecordingSink, synthesise
-from robotapp.perception.encoding import jet_encode
+from robotapp.common.classes import CLASSES
+from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D
+from robotapp.perception.detection.encoding import jet_encode
 from robotapp.perception.pipeline import ProposalPipelineConfig
-from robotapp.perception.types import CLASSES, PeopleEstimate, TrackedPerson
+from robotapp.perception.types import PeopleEstimate, TrackedPerson
+from robotapp.tools.datasets.synth import RecordingSink, synthesise
+from robotapp.tools.replay import replay
 from robotapp.view.draw import (
     ViewStyle,
     depth_box_to_view,
@@ -36,8 +37,8 @@ from robotapp.view.frame import (
     frame_event_time,
     load_events,
 )
-from robotapp.view.replay import replay
 from robotapp.view.video import VideoWriter
+from robotapp.world.scenario import parse_scenario
 from tests.helpers import SMALL_SENSOR
 
 ROOT = Path(__file__).resolve().parents[1]

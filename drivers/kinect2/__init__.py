@@ -2,7 +2,7 @@
 
 - :mod:`drivers.kinect2.config`: the options (:class:`Kinect2CameraConfig`).
 - :mod:`drivers.kinect2.registration`: pure numpy: libfreenect2's registered
-  "bigdepth" (or the undistorted SD depth) to a :class:`~drivers.types.DepthFrame`
+  "bigdepth" (or the undistorted SD depth) to a :class:`~robotapp.common.types.DepthFrame`
   depth image in metres, and the matching intrinsics.
 - :mod:`drivers.kinect2.device`: one open device through pylibfreenect2 (packet
   pipeline, frame listener, registration).

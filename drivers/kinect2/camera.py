@@ -9,7 +9,7 @@ Contract, beyond :class:`~drivers.camera.DepthCamera`'s:
   opening failed or took longer than ``open_timeout_s``.
 - The device thread reads each frame, turns it into metres
   (:mod:`drivers.kinect2.registration`: qHD 960x540 or SD 512x424), checks it with
-  :func:`~drivers.types.depth_problem` (a bad one is counted in ``stats`` by reason,
+  :func:`~robotapp.common.types.depth_problem` (a bad one is counted in ``stats`` by reason,
   logged, and dropped) and puts it in a one-frame handoff; the event loop is woken
   with ``call_soon_threadsafe``. A frame that ``frames()`` has not taken when the
   next arrives is replaced (``stats.overwritten``): latest frame wins, nothing queues.
@@ -64,7 +64,7 @@ from drivers.kinect2.registration import (
     sd_intrinsics,
     undistorted_to_sd,
 )
-from drivers.types import DepthFrame, Intrinsics, Pose2D, depth_problem
+from robotapp.common.types import DepthFrame, Intrinsics, Pose2D, depth_problem
 
 log = logging.getLogger("drivers.kinect2")
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drivers.options import option
-from drivers.types import CameraMount
+from robotapp.common.options import option
+from robotapp.common.types import CameraMount
 
 PIPELINES = ("auto", "cuda", "opencl", "opengl", "cpu")
 OUTPUTS = ("qhd", "sd")

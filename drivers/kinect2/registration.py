@@ -3,7 +3,7 @@
 Pure numpy: nothing here imports pylibfreenect2, so all of it is tested without a
 device (tests/test_kinect2.py).
 
-Pixel convention (the project's, :class:`~drivers.types.Intrinsics`): integer pixel
+Pixel convention (the project's, :class:`~robotapp.common.types.Intrinsics`): integer pixel
 centres, a point (X, Y, Z) of the optical frame lands in column u = fx X / Z + cx
 and row v = fy Y / Z + cy, pixel u covering [u - 0.5, u + 0.5). libfreenect2's
 registration uses the same one: it writes a depth pixel into colour column
@@ -47,7 +47,7 @@ holds the depth at the ray ((x - cx) / fx, (y - cy) / fy) (libfreenect2's
 ``distort()``, integer centres); libfreenect2's ``getPointXYZ`` adds half a pixel to
 that, an inconsistency of its own that is not followed here.
 
-Validity (:class:`~drivers.types.DepthFrame` contract: no reading = 0, never NaN): a
+Validity (:class:`~robotapp.common.types.DepthFrame` contract: no reading = 0, never NaN): a
 value is no reading when it is not finite, <= 0, at least ``BIGDEPTH_EMPTY_MM`` (what
 libfreenect2 fills bigdepth with where no depth lands), or outside
 [min_depth_m, max_depth_m].
@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from drivers.types import Intrinsics
+from robotapp.common.types import Intrinsics
 
 COLOR_WIDTH, COLOR_HEIGHT = 1920, 1080
 #: bigdepth: the colour image plus one padding row at the top and one at the bottom

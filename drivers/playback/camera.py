@@ -7,7 +7,7 @@ Contract, beyond :class:`~drivers.camera.DepthCamera`'s:
 - Each PNG is decoded in a worker thread (``asyncio.to_thread``), never on the
   event loop's thread.
 - A frame that cannot be used (missing, unreadable or wrongly sized PNG, or one
-  that fails :func:`~drivers.types.depth_problem`, e.g. all zero) is skipped: it is
+  that fails :func:`~robotapp.common.types.depth_problem`, e.g. all zero) is skipped: it is
   counted in ``stats`` by reason and logged as a warning on ``drivers.playback``
   naming the file (in later loops at debug level only), and playback goes on.
 - A frame's ``seq`` counts the frames this camera has emitted (from 0, across
@@ -39,7 +39,7 @@ from drivers.clock import Clock, sleep_unless
 from drivers.errors import DriverError
 from drivers.playback.config import PlaybackCameraConfig
 from drivers.playback.recording import FrameEntry, RecordingError, RecordingReader
-from drivers.types import DepthFrame, depth_problem
+from robotapp.common.types import DepthFrame, depth_problem
 
 log = logging.getLogger("drivers.playback")
 

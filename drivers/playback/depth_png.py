@@ -24,7 +24,7 @@ from drivers.playback.errors import (
     WRONG_SIZE,
     RecordingError,
 )
-from drivers.types import Intrinsics
+from robotapp.common.types import Intrinsics
 
 DEPTH_SCALE_M = 0.001  # what the writer uses: one PNG unit is one millimetre
 MAX_DEPTH_UNITS = 65535

@@ -43,7 +43,7 @@ from drivers.playback.errors import (
     WRONG_SIZE,
     RecordingError,
 )
-from drivers.types import CameraMount, Intrinsics, Pose2D
+from robotapp.common.types import CameraMount, Intrinsics, Pose2D
 
 __all__ = [
     "DEPTH_SCALE_M",

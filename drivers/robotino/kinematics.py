@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drivers.types import Pose2D, Velocity
+from robotapp.common.types import Pose2D, Velocity
 
 SQRT3 = math.sqrt(3.0)
 WHEEL_DIRECTIONS: tuple[tuple[float, float], ...] = (

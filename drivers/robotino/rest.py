@@ -52,7 +52,7 @@ from drivers.base import MobileBase
 from drivers.clock import Clock
 from drivers.errors import DriverError
 from drivers.robotino.rest_config import RobotinoRestConfig
-from drivers.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
+from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
 
 log = logging.getLogger("drivers.robotino.rest")
 

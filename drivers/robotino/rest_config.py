@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from urllib.parse import urlsplit
 
-from drivers.options import option
+from robotapp.common.options import option
 
 #: The robot stops after this long without a command (the REST API's documented watchdog).
 ROBOT_WATCHDOG_S = 0.2

@@ -55,7 +55,7 @@ from drivers.robotino.serial_protocol import (
     set_emergency_bumper,
     set_motor_speed,
 )
-from drivers.types import ZERO_VELOCITY, BaseState, Velocity
+from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
 
 log = logging.getLogger("drivers.robotino.serial")
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from drivers.options import option
+from robotapp.common.options import option
 
 #: The I/O board's USB CDC device (vendor 0x1E29, product 0x040D) by its stable name.
 DEFAULT_PORT = "/dev/serial/by-id/*REC_GmbH_Robotino_3*"

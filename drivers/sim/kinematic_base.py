@@ -21,7 +21,7 @@ from typing import IO
 from drivers.base import MobileBase
 from drivers.clock import Clock
 from drivers.sim.config import BaseLimitsConfig
-from drivers.types import BaseState, Pose2D, Velocity
+from robotapp.common.types import BaseState, Pose2D, Velocity
 
 _MAX_STEP_S = 0.01
 

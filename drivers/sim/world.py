@@ -1,6 +1,6 @@
 """The closed-loop simulated world: one scenario, one robot, one camera on it.
 
-:class:`SimWorld` owns the scenario's people (:class:`~drivers.sim.motion.PeopleMotion`),
+:class:`SimWorld` owns the scenario's people (:class:`~robotapp.world.motion.PeopleMotion`),
 the renderer and the robot. Its :class:`SimWorldBase` is the app's mobile base (a
 :class:`~drivers.sim.kinematic_base.SimBase` starting at the scenario's
 ``[robot] start``, so odometry = world pose), and its :class:`SimCamera` renders
@@ -27,11 +27,11 @@ from drivers.clock import Clock, sleep_unless
 from drivers.errors import DriverError
 from drivers.sim.config import BaseLimitsConfig
 from drivers.sim.kinematic_base import SimBase
-from drivers.sim.motion import PeopleMotion
-from drivers.sim.render import DepthRenderer
-from drivers.sim.scenario import load_scenario
-from drivers.sim.spec import PersonTruth, Scenario
-from drivers.types import DepthFrame, Pose2D
+from robotapp.common.types import DepthFrame, Pose2D
+from robotapp.world.motion import PeopleMotion
+from robotapp.world.render import DepthRenderer
+from robotapp.world.scenario import load_scenario
+from robotapp.world.spec import PersonTruth, Scenario
 
 
 @dataclass(frozen=True)

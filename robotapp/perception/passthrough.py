@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from drivers.types import DepthFrame
+from robotapp.common.types import DepthFrame
 from robotapp.perception.types import PeopleEstimate
 
 

@@ -6,7 +6,7 @@ templates T1..T5 (5 l ROIs per segment), or the dense sliding window baseline ->
 jet colour encoding (as the model's metadata says) -> Fast R-CNN scoring with
 onnxruntime -> per-segment vote, threshold, NMS -> detections with 3D positions in
 the camera and world frames -> the tracker (Kalman filter, Hungarian association
-and HMM per person, :mod:`robotapp.perception.tracker`) -> tracked people.
+and HMM per person, :mod:`robotapp.perception.tracking.tracker`) -> tracked people.
 
 :meth:`ProposalPipeline.run` returns the first half (no state) with per-stage
 timings; :meth:`ProposalPipeline.process` is the :class:`PerceptionPipeline`
@@ -28,22 +28,22 @@ from time import perf_counter  # stage timings only; no decision reads it
 
 import numpy as np
 
-from drivers.options import option
-from drivers.types import DepthFrame
-from robotapp.perception.clearance import corridor_clearance
-from robotapp.perception.clustering import ClusterConfig, cluster
-from robotapp.perception.detection_types import Detection, RoiSet, Segment, StageTimes
-from robotapp.perception.detector import Detector, DetectorConfig, resize_nearest
-from robotapp.perception.encoding import jet_encode
-from robotapp.perception.geometry import (
+from robotapp.common.geometry import (
     backproject,
-    base_to_world_matrix,
-    optical_to_base_matrix,
+    base_from_optical,
     transform,
+    world_from_base,
 )
-from robotapp.perception.ground import GroundConfig, GroundResult, remove_ground
-from robotapp.perception.templates import TemplateConfig, dsw_rois, local_templates
-from robotapp.perception.tracker import Tracker, TrackerConfig
+from robotapp.common.options import option
+from robotapp.common.types import DepthFrame
+from robotapp.perception.clearance import corridor_clearance
+from robotapp.perception.detection.clustering import ClusterConfig, cluster
+from robotapp.perception.detection.detector import Detector, DetectorConfig, resize_nearest
+from robotapp.perception.detection.encoding import jet_encode
+from robotapp.perception.detection.ground import GroundConfig, GroundResult, remove_ground
+from robotapp.perception.detection.templates import TemplateConfig, dsw_rois, local_templates
+from robotapp.perception.detection.types import Detection, RoiSet, Segment, StageTimes
+from robotapp.perception.tracking.tracker import Tracker, TrackerConfig
 from robotapp.perception.types import PeopleEstimate
 
 #: Heights of the clearance's corridor (m above the floor, base frame). Lower points are
@@ -112,7 +112,7 @@ class PipelineResult:
 class ProposalPipeline:
     """Depth frame in, detections and tracked people out (see the module docstring)."""
 
-    tracks = True  # takes the [tracking] options (robotapp.app.build_pipeline)
+    tracks = True  # takes the [tracking] options (robotapp.runtime.app.build_pipeline)
 
     def __init__(
         self,
@@ -218,7 +218,7 @@ class ProposalPipeline:
         points (a qHD frame at point_step 2: 0.1-0.4 ms instead of 0.3-0.55 ms)."""
         if len(points_optical) == 0:
             return None
-        r_bo, t_bo = optical_to_base_matrix(frame.mount)
+        r_bo, t_bo = base_from_optical(frame.mount)
         max_range = self.config.corridor_max_range_m
         half_width = self.config.corridor_half_width_m
         dtype = points_optical.dtype
@@ -268,8 +268,8 @@ class ProposalPipeline:
 
 def _to_world(frame: DepthFrame) -> Callable[[np.ndarray], np.ndarray]:
     """optical (N, 3) -> world (N, 2): camera mount, then the frame's odometry pose."""
-    r_ob, t_ob = optical_to_base_matrix(frame.mount)
-    r_bw, t_bw = base_to_world_matrix(frame.odom)
+    r_ob, t_ob = base_from_optical(frame.mount)
+    r_bw, t_bw = world_from_base(frame.odom)
 
     def to_world(points: np.ndarray) -> np.ndarray:
         return transform(transform(points, r_ob, t_ob), r_bw, t_bw)[:, :2]

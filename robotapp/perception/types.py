@@ -12,22 +12,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from drivers.types import DepthFrame, Pose2D
-
-#: Class order used everywhere in the project; index 0 is background.
-CLASSES: tuple[str, ...] = (
-    "background",
-    "pedestrian",
-    "wheelchair",
-    "push_wheelchair",
-    "crutches",
-    "walker",
-)
+from robotapp.common.classes import CLASSES
+from robotapp.common.types import DepthFrame, Pose2D
 
 
 @dataclass(frozen=True)
 class TrackedPerson:
-    """One tracked person (:mod:`robotapp.perception.tracker`).
+    """One tracked person (:mod:`robotapp.perception.tracking.tracker`).
 
     position = (x, y) and velocity = (vx, vy) in the world frame (m, m/s) with
     2x2 covariances; class_probs = p(x_t | c_1:t) over :data:`CLASSES` (the HMM);

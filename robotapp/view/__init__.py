@@ -3,7 +3,7 @@
 :mod:`~robotapp.view.frame` holds the contract (:class:`~robotapp.view.frame.ViewFrame`)
 and the event timeline, :mod:`~robotapp.view.draw` draws one frame (OpenCV),
 :mod:`~robotapp.view.video` writes H.264 through imageio-ffmpeg and
-:mod:`~robotapp.view.replay` runs a recording through the pipeline into a video
+:mod:`~robotapp.tools.replay` runs a recording through the pipeline into a video
 (``robotapp view``). The running app's live view and video are in
 :mod:`~robotapp.view.live` and :mod:`~robotapp.view.recorder` (``[view]``:
 :mod:`~robotapp.view.config`). OpenCV, imageio, imageio-ffmpeg and foxglove-sdk come with

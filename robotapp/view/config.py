@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from drivers.options import option
+from robotapp.common.options import option
 
 
 @dataclass

@@ -13,7 +13,7 @@ Layout (:class:`ViewStyle`, :func:`view_layout`; all sizes in output pixels)::
     +--------------------------------+------------------------------+
 
 Depth panel: the depth in the project's jet encoding over a fixed range
-(:func:`robotapp.perception.encoding.jet_encode`, ``"fixed"``, ``depth_range_m``: the
+(:func:`robotapp.perception.detection.encoding.jet_encode`, ``"fixed"``, ``depth_range_m``: the
 same depth has the same colour in every frame) scaled by s = min(panel width / w,
 panel height / h) (nearest neighbour up, area down), centred horizontally under the
 header. A depth-image point (u, v) is drawn at (x0 + s u, y0 + s v)
@@ -55,8 +55,9 @@ import numpy as np
 
 from behaviors.guidance import GuidanceConfig
 from behaviors.navigation import NavigationConfig
-from robotapp.perception.encoding import JET_LUT, jet_encode
-from robotapp.perception.types import CLASSES, TrackedPerson
+from robotapp.common.classes import CLASSES
+from robotapp.perception.detection.encoding import JET_LUT, jet_encode
+from robotapp.perception.types import TrackedPerson
 from robotapp.view.errors import MissingExtraError
 from robotapp.view.frame import ViewFrame
 

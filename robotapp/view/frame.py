@@ -1,12 +1,12 @@
 """What one frame of the operator view shows, and the app's events lined up with frames.
 
 :class:`ViewFrame` is the contract between whoever has the data (the replay of a
-recording, :mod:`robotapp.view.replay`; the live app) and the drawing
+recording, :mod:`robotapp.tools.replay`; the live app) and the drawing
 (:func:`robotapp.view.draw.draw_view`): the depth frame, perception's estimate (tracks =
 ``estimate.people``, detections = ``estimate.detections``), the proposals' boxes, and
 what the guidance last did.
 
-:class:`ViewState` follows the JSON-lines event log (:mod:`robotapp.events`,
+:class:`ViewState` follows the JSON-lines event log (:mod:`robotapp.runtime.events`,
 docs/guidance.md): ``state`` (guidance, ``to``) and ``behaviour`` (the app, ``state``)
 events set the state, ``say`` the last spoken line, ``decision`` the decision, which is
 dropped again when the guidance is back in a state where nobody is decided
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from behaviors.guidance import WAITING_STATES
-from drivers.types import DepthFrame
+from robotapp.common.types import DepthFrame
 from robotapp.perception.types import PeopleEstimate
 from robotapp.view.errors import ViewError
 

@@ -38,8 +38,8 @@ import numpy as np
 
 from behaviors.guidance import GuidanceConfig
 from behaviors.navigation import NavigationConfig
-from robotapp.perception.encoding import jet_encode
-from robotapp.perception.types import CLASSES
+from robotapp.common.classes import CLASSES
+from robotapp.perception.detection.encoding import jet_encode
 from robotapp.view.config import ViewConfig
 from robotapp.view.draw import ViewStyle, draw_view
 from robotapp.view.errors import MissingExtraError

@@ -1,0 +1,283 @@
+"""The metadata contract of a detector ONNX model (Fast R-CNN, paper III-B).
+
+A detector model is one ONNX graph with
+
+- input ``image``: float32 [1, 3, H, W], the colour-encoded depth image resized to
+  H = ``input_height``, W = ``input_width``, channels R, G, B, normalised per channel
+  as ``x = (rgb - pixel_mean) * pixel_scale`` with rgb in 0..255;
+- input ``rois``: float32 [R, 5], rows (batch index, x1, y1, x2, y2) in pixels of
+  that H x W input (batch index is always 0);
+- output ``scores``: float32 [R, 6], softmax probabilities over :data:`CLASSES`
+  (background first);
+- output ``deltas``: float32 [R, 24], per class c the normalised Fast R-CNN box
+  deltas (dx, dy, dw, dh) in columns 4c .. 4c+3. The raw delta is
+  ``d = d_norm * bbox_stds + bbox_means``.
+
+Its ``metadata_props`` (string key/values, JSON where structured) say how it was
+trained:
+
+====================  ==========================================================
+``robotapp.format``   ``"fast-rcnn-v1"``
+``classes``           JSON list, must equal :data:`CLASSES`
+``input_height``      H (int)
+``input_width``       W (int)
+``encoding``          ``"jet-fixed"`` (with ``encoding_range_m`` = JSON [min, max]
+                      in metres) or ``"jet-minmax"`` (per-frame min-max scaling)
+``pixel_mean``        JSON list of 3 floats (R, G, B)
+``pixel_scale``       JSON list of 3 floats (R, G, B), each > 0
+``bbox_normalization`` JSON ``{"means": [4 floats], "stds": [4 floats]}``
+``trained``           ``"true"`` or ``"false"``
+``description``       free text
+====================  ==========================================================
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from robotapp.common.classes import CLASSES
+
+FORMAT = "fast-rcnn-v1"
+#: Fast R-CNN's box-delta normalisation (the defaults a trained model records).
+BBOX_MEANS = (0.0, 0.0, 0.0, 0.0)
+BBOX_STDS = (0.1, 0.1, 0.2, 0.2)
+ENCODINGS = ("jet-fixed", "jet-minmax")
+INPUT_NAMES = ("image", "rois")
+OUTPUT_NAMES = ("scores", "deltas")
+N_CLASSES = len(CLASSES)
+
+_REQUIRED_KEYS = (
+    "robotapp.format",
+    "classes",
+    "input_height",
+    "input_width",
+    "encoding",
+    "pixel_mean",
+    "pixel_scale",
+    "bbox_normalization",
+    "trained",
+    "description",
+)
+
+
+class ModelError(ValueError):
+    """A detector model that does not meet the contract, or disagrees with the config."""
+
+
+class ModelExpectation(Protocol):
+    """What a config expects of a model (see ``DetectorConfig``)."""
+
+    @property
+    def expected_encoding(self) -> str | None: ...
+
+    @property
+    def expected_encoding_range_m(self) -> tuple[float, float] | None: ...
+
+    @property
+    def expected_classes(self) -> tuple[str, ...]: ...
+
+
+def _json(props: Mapping[str, str], key: str) -> Any:
+    try:
+        return json.loads(props[key])
+    except (json.JSONDecodeError, TypeError) as exc:
+        raise ModelError(f"model metadata {key!r} is not valid JSON: {props[key]!r}") from exc
+
+
+def _floats(value: Any, n: int, key: str) -> tuple[float, ...]:
+    if (
+        not isinstance(value, list)
+        or len(value) != n
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        or not all(math.isfinite(v) for v in value)
+    ):
+        raise ModelError(f"model metadata {key!r} must be a list of {n} finite numbers: {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def _positive_int(props: Mapping[str, str], key: str) -> int:
+    raw = props[key]
+    try:
+        value = int(raw)
+    except ValueError as exc:
+        raise ModelError(f"model metadata {key!r} must be an integer: {raw!r}") from exc
+    if value <= 0 or str(value) != raw.strip():
+        raise ModelError(f"model metadata {key!r} must be a positive integer: {raw!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class ModelMeta:
+    """Parsed, validated metadata of a detector model (see the module docstring)."""
+
+    input_height: int
+    input_width: int
+    encoding: str
+    encoding_range_m: tuple[float, float] | None
+    pixel_mean: tuple[float, float, float]
+    pixel_scale: tuple[float, float, float]
+    bbox_means: tuple[float, float, float, float]
+    bbox_stds: tuple[float, float, float, float]
+    trained: bool
+    description: str
+    classes: tuple[str, ...] = CLASSES
+    format: str = FORMAT
+
+    def __post_init__(self) -> None:
+        # Round-trip through the string form so that a hand-built ModelMeta is checked
+        # by exactly the rules that a loaded one is.
+        ModelMeta._parse(self.to_props())
+
+    # -- string form ---------------------------------------------------------------
+    def to_props(self) -> dict[str, str]:
+        """The ``metadata_props`` key/values of this metadata."""
+        props = {
+            "robotapp.format": self.format,
+            "classes": json.dumps(list(self.classes)),
+            "input_height": str(self.input_height),
+            "input_width": str(self.input_width),
+            "encoding": self.encoding,
+            "pixel_mean": json.dumps(list(self.pixel_mean)),
+            "pixel_scale": json.dumps(list(self.pixel_scale)),
+            "bbox_normalization": json.dumps(
+                {"means": list(self.bbox_means), "stds": list(self.bbox_stds)}
+            ),
+            "trained": "true" if self.trained else "false",
+            "description": self.description,
+        }
+        if self.encoding_range_m is not None:
+            props["encoding_range_m"] = json.dumps(list(self.encoding_range_m))
+        return props
+
+    @classmethod
+    def from_props(cls, props: Mapping[str, str]) -> ModelMeta:
+        """Parse and validate ``metadata_props``; raises :class:`ModelError`."""
+        return cls(**cls._parse(props))
+
+    @staticmethod
+    def _parse(props: Mapping[str, str]) -> dict[str, Any]:
+        missing = [k for k in _REQUIRED_KEYS if k not in props]
+        if missing:
+            raise ModelError(f"model metadata is missing {', '.join(map(repr, missing))}")
+        fmt = props["robotapp.format"]
+        if fmt != FORMAT:
+            raise ModelError(f"model metadata 'robotapp.format' is {fmt!r}, expected {FORMAT!r}")
+        classes = _json(props, "classes")
+        if not isinstance(classes, list) or tuple(classes) != CLASSES:
+            raise ModelError(
+                f"model classes {classes!r} disagree with the project's {list(CLASSES)!r}"
+            )
+        encoding = props["encoding"]
+        if encoding not in ENCODINGS:
+            raise ModelError(f"model encoding {encoding!r} is not one of {list(ENCODINGS)!r}")
+        rng: tuple[float, ...] | None = None
+        if encoding == "jet-fixed":
+            if "encoding_range_m" not in props:
+                raise ModelError("model encoding 'jet-fixed' needs 'encoding_range_m' [min, max]")
+            rng = _floats(_json(props, "encoding_range_m"), 2, "encoding_range_m")
+            if not 0.0 <= rng[0] < rng[1]:
+                raise ModelError(f"model 'encoding_range_m' must be 0 <= min < max: {list(rng)}")
+        elif "encoding_range_m" in props:
+            raise ModelError("model encoding 'jet-minmax' must not carry 'encoding_range_m'")
+        mean = _floats(_json(props, "pixel_mean"), 3, "pixel_mean")
+        scale = _floats(_json(props, "pixel_scale"), 3, "pixel_scale")
+        if min(scale) <= 0.0:
+            raise ModelError(f"model 'pixel_scale' must be > 0: {list(scale)}")
+        norm = _json(props, "bbox_normalization")
+        if not isinstance(norm, dict) or set(norm) != {"means", "stds"}:
+            raise ModelError(
+                f"model 'bbox_normalization' must be {{'means': [4], 'stds': [4]}}: {norm!r}"
+            )
+        means = _floats(norm["means"], 4, "bbox_normalization.means")
+        stds = _floats(norm["stds"], 4, "bbox_normalization.stds")
+        if min(stds) <= 0.0:
+            raise ModelError(f"model 'bbox_normalization.stds' must be > 0: {list(stds)}")
+        trained = props["trained"]
+        if trained not in ("true", "false"):
+            raise ModelError(f"model metadata 'trained' must be 'true' or 'false': {trained!r}")
+        return {
+            "input_height": _positive_int(props, "input_height"),
+            "input_width": _positive_int(props, "input_width"),
+            "encoding": encoding,
+            "encoding_range_m": rng,
+            "pixel_mean": mean,
+            "pixel_scale": scale,
+            "bbox_means": means,
+            "bbox_stds": stds,
+            "trained": trained == "true",
+            "description": props["description"],
+            "classes": tuple(classes),
+            "format": fmt,
+        }
+
+    # -- a loaded model ------------------------------------------------------------
+    @classmethod
+    def from_session(cls, session: Any) -> ModelMeta:
+        """Metadata of an ``onnxruntime.InferenceSession``, after checking its inputs and
+        outputs (names, ranks, dtypes, fixed dims) against the contract."""
+        meta = cls.from_props(dict(session.get_modelmeta().custom_metadata_map))
+        h, w = meta.input_height, meta.input_width
+        _check_io(
+            "input",
+            session.get_inputs(),
+            {"image": [1, 3, h, w], "rois": [None, 5]},
+        )
+        _check_io(
+            "output",
+            session.get_outputs(),
+            {"scores": [None, N_CLASSES], "deltas": [None, 4 * N_CLASSES]},
+        )
+        return meta
+
+    def check_against(self, config: ModelExpectation) -> None:
+        """Refuse (:class:`ModelError`) a model whose classes or depth encoding disagree
+        with what ``config`` expects (``expected_encoding`` None = any encoding;
+        ``expected_encoding_range_m`` None = any range)."""
+        if tuple(config.expected_classes) != self.classes:
+            raise ModelError(
+                f"model classes {list(self.classes)} disagree with the config's "
+                f"{list(config.expected_classes)}"
+            )
+        if config.expected_encoding is not None and config.expected_encoding != self.encoding:
+            raise ModelError(
+                f"model was trained with encoding {self.encoding!r} but the config expects "
+                f"{config.expected_encoding!r}"
+            )
+        want = config.expected_encoding_range_m
+        if want is not None and (
+            self.encoding_range_m is None
+            or any(abs(a - b) > 1e-6 for a, b in zip(want, self.encoding_range_m, strict=True))
+        ):
+            raise ModelError(
+                f"model encoding range {self.encoding_range_m} m disagrees with the config's "
+                f"{tuple(want)} m"
+            )
+
+
+def _check_io(kind: str, args: Sequence[Any], expected: dict[str, list[int | None]]) -> None:
+    """Check ONNX Runtime ``NodeArg``s: exact names, float32, rank and the fixed dims
+    (None = any; a symbolic dim in the model is accepted where a number is expected
+    only for the ROI count)."""
+    names = [a.name for a in args]
+    if names != list(expected):
+        raise ModelError(f"model {kind}s are {names}, expected {list(expected)}")
+    for arg in args:
+        want = expected[arg.name]
+        if arg.type != "tensor(float)":
+            raise ModelError(f"model {kind} {arg.name!r} has type {arg.type}, expected float32")
+        shape = list(arg.shape)
+        if len(shape) != len(want):
+            raise ModelError(
+                f"model {kind} {arg.name!r} has rank {len(shape)} {shape}, expected "
+                f"rank {len(want)} {want}"
+            )
+        for axis, (got, exp) in enumerate(zip(shape, want, strict=True)):
+            if exp is not None and got != exp:
+                raise ModelError(
+                    f"model {kind} {arg.name!r} has dim {axis} = {got!r}, expected {exp} "
+                    f"(shape {shape}, expected {want})"
+                )

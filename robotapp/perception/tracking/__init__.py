@@ -1,0 +1,1 @@
+"""Tracking: Kalman filter + Hungarian association, the class HMM, field of view, parameters."""

@@ -1,0 +1,92 @@
+"""Where a floor position lies in the depth camera's view (for the tracker's HMM).
+
+A world (odometry-frame) point p_w on the floor goes to the optical frame by the
+inverse of the robot pose (x_r, y_r, yaw_r) and of the camera mount:
+
+    p_b = R_wb^T (p_w - t_wb),   p_o = R_bo^T (p_b - t_bo)
+
+and projects to u = fx X / Z + cx (the intrinsics of the frame, never a fixed image
+width). A person standing at p_w is *in the field of view* when
+
+    min_range_m <= Z <= max_range_m   and
+    band + fx r / Z <= u <= W - band - fx r / Z
+
+with W the image width, band = ``edge_band_fraction`` W (the Kinect v2's registered
+qHD depth has no data in about 10 % of the width at each side) and r the body's
+half width: the whole body is inside the columns that have depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robotapp.common.geometry import base_from_optical, world_from_base
+from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+
+
+class FloorProjector:
+    """World floor points -> image pixels for one frame, the transform computed once:
+    p_o = A p_w + b with A = R_bo^T R_wb^T and b = -R_bo^T (R_wb^T t_wb + t_bo)."""
+
+    def __init__(self, intrinsics: Intrinsics, mount: CameraMount, odom: Pose2D) -> None:
+        r_wb, t_wb = world_from_base(odom)
+        r_bo, t_bo = base_from_optical(mount)
+        self.intrinsics = intrinsics
+        self.a = r_bo.T @ r_wb.T
+        self.b = -r_bo.T @ (r_wb.T @ t_wb + t_bo)
+
+    def optical(self, points_world: np.ndarray) -> np.ndarray:
+        """(N, 2) floor points (z = 0) or (N, 3) points -> (N, 3) optical points."""
+        p = np.asarray(points_world, dtype=np.float64).reshape(len(points_world), -1)
+        if p.shape[1] == 2:
+            return p @ self.a[:, :2].T + self.b
+        return p @ self.a.T + self.b
+
+    def pixels(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u, v, Z) of (N, 2) floor points; u, v NaN where Z <= 0."""
+        opt = self.optical(points_world)
+        z = opt[:, 2]
+        k = self.intrinsics
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(z > 0, 1.0 / z, np.nan)
+        return k.fx * opt[:, 0] * inv + k.cx, k.fy * opt[:, 1] * inv + k.cy, z
+
+
+@dataclass(frozen=True)
+class FieldOfView:
+    """The camera's view of the floor for one frame (module docstring)."""
+
+    intrinsics: Intrinsics
+    mount: CameraMount
+    odom: Pose2D
+    min_range_m: float = 0.5
+    max_range_m: float = 8.0
+    edge_band_fraction: float = 0.0
+    body_half_width_m: float = 0.25
+
+    def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(u (N,), Z (N,)) of floor points: image column and optical depth."""
+        u, _, z = FloorProjector(self.intrinsics, self.mount, self.odom).pixels(points_world)
+        return u, z
+
+    def contains(self, points_world: np.ndarray) -> np.ndarray:
+        """(N,) bool: the person standing at each floor point is in view."""
+        if len(points_world) == 0:
+            return np.zeros(0, bool)
+        return self.contains_pixels(*self.project(points_world))
+
+    def contains_pixels(self, u: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """:meth:`contains` from already projected columns ``u`` and depths ``z``."""
+        width = float(self.intrinsics.width)
+        band = self.edge_band_fraction * width
+        with np.errstate(divide="ignore", invalid="ignore"):
+            margin = self.intrinsics.fx * self.body_half_width_m / z
+            inside = (
+                (z >= self.min_range_m)
+                & (z <= self.max_range_m)
+                & (u >= band + margin)
+                & (u <= width - band - margin)
+            )
+        return np.asarray(inside & np.isfinite(u))

@@ -1,0 +1,1 @@
+"""The runtime: config, composition (app), loops, motion governor, worker, events, systemd."""

@@ -1,0 +1,1 @@
+"""Tools run by hand, never by the runtime: datasets, evaluation, training, benchmarks."""

@@ -1,0 +1,1 @@
+"""Benchmarks: perception stages, the renderer, the operator view."""
