@@ -31,7 +31,7 @@ def robotapp(*args: str) -> subprocess.CompletedProcess[str]:
 def test_shipped_configs_validate(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     # robot.toml names the Kinect v2, whose pylibfreenect2 this machine lacks: pretend it is
     # there (the refusal without it is tests/test_kinect2.py's)
-    from robotapp import config as config_module
+    from robotapp.runtime import config as config_module
 
     monkeypatch.setitem(config_module.SECTIONS["camera"].checks, "kinect2", lambda: None)
     config = load_config(ROOT / "config" / name)

@@ -16,7 +16,7 @@ from drivers.base import MobileBase
 from drivers.camera import DepthCamera
 from drivers.errors import DriverError
 from robotapp import cli
-from robotapp import config as config_module
+from robotapp.runtime import config as config_module
 from robotapp.common.types import BaseState, DepthFrame, Pose2D, Velocity
 from robotapp.runtime.doctor import check_base, check_camera
 

@@ -16,7 +16,7 @@ from drivers.playback import depth_png
 from drivers.playback import recording as rec
 from drivers.playback.recording import RecordingError, RecordingReader, RecordingWriter
 from robotapp.common.types import CameraMount, Intrinsics, Pose2D, depth_problem
-from robotapp.tools.datasets import sample
+from robotapp.world import sample
 
 SMALL = Intrinsics(width=8, height=6, fx=6.0, fy=6.0, cx=3.5, cy=2.5)
 MOUNT = CameraMount(x=0.1, y=-0.05, z=1.2, roll=0.0, pitch=0.2, yaw=0.01)
