@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from behaviors.behavior import Decision
+from behaviors.behavior import Behavior, Decision
 from robotapp.common.options import option
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
 from robotapp.perception.types import PeopleEstimate
@@ -32,14 +32,16 @@ class ConstantConfig:
     )
 
 
-class ConstantBehavior:
+class ConstantBehavior(Behavior):
     """Requests ``config.velocity`` for ``config.duration_s``, then zero."""
 
     def __init__(self, config: ConstantConfig) -> None:
         self.config = config
         self._started: float | None = None
 
-    def update(self, estimate: PeopleEstimate, base: BaseState | None, now: float) -> Decision:
+    async def update(
+        self, estimate: PeopleEstimate, base: BaseState | None, now: float
+    ) -> Decision:
         if self._started is None:
             self._started = now
         elapsed = now - self._started

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from behaviors.behavior import Decision
+from behaviors.behavior import Behavior, Decision
 from robotapp.common.options import option
 from robotapp.common.types import ZERO_VELOCITY, BaseState
 from robotapp.perception.types import PeopleEstimate
@@ -23,14 +23,16 @@ class HoldConfig:
     )
 
 
-class HoldBehavior:
+class HoldBehavior(Behavior):
     """Requests zero velocity; says the greeting once."""
 
     def __init__(self, config: HoldConfig) -> None:
         self.config = config
         self._greeted = False
 
-    def update(self, estimate: PeopleEstimate, base: BaseState | None, now: float) -> Decision:
+    async def update(
+        self, estimate: PeopleEstimate, base: BaseState | None, now: float
+    ) -> Decision:
         say: tuple[str, ...] = ()
         if not self._greeted:
             self._greeted = True

@@ -1,7 +1,10 @@
 """Hardware abstraction: device interfaces, their data types, real drivers and fakes.
 
-Nothing here imports ``robotapp`` or ``behaviors``. Each device lives in its own
-module or folder with a small config dataclass and one class implementing an
-interface from :mod:`drivers.camera`, :mod:`drivers.base` or :mod:`drivers.speaker`;
-:mod:`drivers.factory` builds the configured one.
+Of ``robotapp`` only :mod:`robotapp.common` (data types, options, the rate-limited
+logger) and, for the simulated world in :mod:`drivers.sim`, :mod:`robotapp.world` are
+imported here; never perception, runtime, tools, cli or ``behaviors``. Each device
+lives in its own module or folder with a small config dataclass and one class
+implementing an interface from :mod:`drivers.camera`, :mod:`drivers.base` or
+:mod:`drivers.speaker`; :mod:`drivers.factory` builds the configured one. Every base
+writes its ``trace`` through :mod:`drivers.velocity_trace`.
 """

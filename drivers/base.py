@@ -7,6 +7,9 @@ returns a :class:`~robotapp.common.types.BaseState`; ``await stop()`` commands z
 velocity at once; ``await close()`` stops and disconnects. A failure raises
 :class:`~drivers.errors.DriverError`. Only the motion governor calls
 ``set_velocity``.
+
+Optional capability, declared with its default: :attr:`status_text`, a real base's
+link state in one line for ``STATUS=`` and ``robotapp doctor`` (None: nothing to report).
 """
 
 from __future__ import annotations
@@ -37,3 +40,8 @@ class MobileBase(abc.ABC):
     async def close(self) -> None:
         """Stop and disconnect. Idempotent."""
         await self.stop()
+
+    @property
+    def status_text(self) -> str | None:
+        """The link state ("ok", "reconnecting: ...") of a base with a link, or None."""
+        return None

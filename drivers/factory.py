@@ -22,7 +22,7 @@ from drivers.kinect2.config import Kinect2CameraConfig
 from drivers.playback.config import PlaybackCameraConfig
 from drivers.robotino.rest_config import RobotinoRestConfig
 from drivers.robotino.serial_config import RobotinoSerialConfig
-from drivers.sim.config import KinematicBaseConfig, SimBaseConfig, SimCameraConfig
+from drivers.sim.config import KinematicBaseConfig, SimCameraConfig, SimWorldBaseConfig
 from drivers.speaker import Speaker
 from drivers.speech.config import LogSpeakerConfig, Pyttsx3SpeakerConfig
 
@@ -74,11 +74,11 @@ CAMERAS: dict[str, DriverKind] = {
 BASES: dict[str, DriverKind] = {
     "kinematic": DriverKind(
         KinematicBaseConfig,
-        "drivers.sim.kinematic_base:SimBase",
+        "drivers.sim.kinematic_base:KinematicBase",
         "simulated holonomic base with velocity and acceleration limits and odometry",
     ),
     "sim": DriverKind(
-        SimBaseConfig,
+        SimWorldBaseConfig,
         "drivers.sim.world:SimWorldBase",
         "the robot of the closed-loop simulated world (moves the sim camera's view)",
         world=True,

@@ -8,12 +8,13 @@ from collections.abc import AsyncIterator
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from drivers.camera import DepthCamera
 from drivers.clock import MonotonicClock
 from drivers.errors import DriverError
 from drivers.sim.config import KinematicBaseConfig
-from drivers.sim.kinematic_base import SimBase
+from drivers.sim.kinematic_base import KinematicBase
 from drivers.speech.config import LogSpeakerConfig
 from drivers.speech.log_speaker import LogSpeaker
 from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Velocity
@@ -61,9 +62,9 @@ def good(n: int) -> list[np.ndarray]:
     return [np.full((24, 32), 2.0, np.float32) for _ in range(n)]
 
 
-def make_app(camera: DepthCamera, *overrides: str, pipeline=None) -> tuple[App, SimBase]:
+def make_app(camera: DepthCamera, *overrides: str, pipeline=None) -> tuple[App, KinematicBase]:
     clock = MonotonicClock()
-    base = SimBase(KinematicBaseConfig(), clock)
+    base = KinematicBase(KinematicBaseConfig(), clock)
     speaker = LogSpeaker(LogSpeakerConfig(), clock)
     app = App(
         config(*overrides),
@@ -178,7 +179,7 @@ async def test_behaviour_drives_the_base_through_the_governor() -> None:
 
 
 async def test_a_base_that_fails_to_open_gives_exit_1() -> None:
-    class DeadBase(SimBase):
+    class DeadBase(KinematicBase):
         async def open(self) -> None:
             raise DriverError("no answer from 192.0.2.1")
 
@@ -204,16 +205,19 @@ async def test_max_runtime_stops_cleanly(small_recording: Path) -> None:
 
 
 def test_the_status_line_shows_a_live_cameras_link_and_a_real_bases(
-    small_recording: Path,
+    small_recording: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A camera with its own link state (kinect2: "ok" / "reconnecting") and a base with a
     status_text (the Robotino drivers) show in STATUS=; a playback camera adds nothing."""
     app = App(config(f"camera.path={small_recording}"), notifier=Notifier({}))
     assert "(device" not in app.status_line() and "| base" not in app.status_line()
-    app.camera.state = "reconnecting"  # type: ignore[attr-defined]
-    app.base.status_text = "reconnecting: connection refused"  # type: ignore[attr-defined]
+    link = {"camera": "reconnecting"}
+    monkeypatch.setattr(type(app.camera), "status_text", property(lambda _: link["camera"]))
+    monkeypatch.setattr(
+        type(app.base), "status_text", property(lambda _: "reconnecting: connection refused")
+    )
     line = app.status_line()
     assert line.startswith("camera starting (device reconnecting): ")
     assert line.endswith("| base reconnecting: connection refused")
-    app.camera.state = "ok"  # type: ignore[attr-defined]
+    link["camera"] = "ok"
     assert "(device" not in app.status_line()

@@ -12,8 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from robotapp.perception.clearance import corridor_clearance
-from robotapp.perception.detection.types import StageTimes
+from robotapp.perception.clearance import corridor_clearance, optical_clearance
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
 from robotapp.tools.bench.perception import render_frames
 from robotapp.tools.untrained_model import build_untrained_model
@@ -187,7 +186,7 @@ def test_the_pipeline_sees_the_end_wall_only_within_range(
     )
     # the nearest of many noisy points (Kinect v2: sigma = 1.5 mm z^2, 5 cm at 6 m)
     assert far.run(frame).clearance_m == pytest.approx(6.0, abs=0.3)
-    assert pipeline.clearance(np.zeros((0, 3), np.float32), frame, 0.05) is None
+    assert optical_clearance(np.zeros((0, 3), np.float32), frame.mount, 0.35, 3.0, 0.05) is None
 
 
 def test_five_people_and_no_one_in_the_corridor_within_range(
@@ -212,5 +211,5 @@ def test_the_dsw_baseline_reports_it_too(pipeline: ProposalPipeline, tmp_path: P
         ProposalPipelineConfig(model=pipeline.config.model, threads=1, rois="dsw"),
         detector=pipeline.detector,
     )
-    dsw.proposals(frame, StageTimes(), [])
-    assert dsw.last_clearance_m is not None and 1.7 < dsw.last_clearance_m < 2.0
+    clearance = dsw.proposals(frame).clearance_m
+    assert clearance is not None and 1.7 < clearance < 2.0

@@ -16,8 +16,8 @@ from drivers.base import MobileBase
 from drivers.camera import DepthCamera
 from drivers.errors import DriverError
 from robotapp import cli
-from robotapp.runtime import config as config_module
 from robotapp.common.types import BaseState, DepthFrame, Pose2D, Velocity
+from robotapp.runtime import config as config_module
 from robotapp.runtime.doctor import check_base, check_camera
 
 ROOT = Path(__file__).resolve().parents[1]

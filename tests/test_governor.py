@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from drivers.errors import DriverError
 from drivers.sim.config import KinematicBaseConfig
-from drivers.sim.kinematic_base import SimBase
+from drivers.sim.kinematic_base import KinematicBase
 from robotapp.common.types import BaseState, Pose2D, Velocity
 from robotapp.runtime.governor import MotionConfig, MotionGovernor, limit
 from tests.helpers import ManualClock
@@ -19,7 +19,7 @@ from tests.helpers import ManualClock
 
 def make(config: MotionConfig | None = None, clock=None):
     clock = clock or ManualClock()
-    base = SimBase(KinematicBaseConfig(), clock)
+    base = KinematicBase(KinematicBaseConfig(), clock)
     return MotionGovernor(config or MotionConfig(), base, clock), base, clock
 
 
@@ -93,7 +93,7 @@ async def test_nothing_moves_before_perception():
     assert gov.reason == "stale_perception"
 
 
-class FlakyBase(SimBase):
+class FlakyBase(KinematicBase):
     """A base whose set_velocity fails while ``broken``; records stop() calls."""
 
     def __init__(self, clock) -> None:
@@ -163,7 +163,7 @@ async def test_commands_keep_flowing_at_the_rate_on_the_real_clock():
     from drivers.clock import MonotonicClock
 
     clock = MonotonicClock()
-    base = SimBase(KinematicBaseConfig(), clock)
+    base = KinematicBase(KinematicBaseConfig(), clock)
     gov = MotionGovernor(MotionConfig(rate_hz=20.0), base, clock)
     gov.start()
     await asyncio.sleep(1.0)

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 
 from behaviors.behavior import Decision
-from behaviors.guidance import GuidanceBehavior, GuidanceConfig, relative_to
+from behaviors.guidance import GuidanceBehavior, GuidanceConfig
+from behaviors.navigation import NavigationConfig, Navigator
 from behaviors.registry import BEHAVIORS
 from robotapp.common.classes import CLASSES
+from robotapp.common.geometry import relative_to
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
 from robotapp.perception.types import PeopleEstimate, TrackedPerson
 
@@ -608,7 +610,12 @@ async def test_empty_texts_are_silent() -> None:
 def test_registered_as_kind_guidance_with_its_options(tmp_path: Path) -> None:
     from robotapp.runtime.config import ConfigError, config_from_dict, render_config
 
-    assert BEHAVIORS["guidance"] == (GuidanceConfig, GuidanceBehavior)
+    entry = BEHAVIORS["guidance"]
+    assert entry.config is GuidanceConfig
+    navigation = NavigationConfig()
+    built = entry.build(GuidanceConfig(), navigation)
+    assert isinstance(built, GuidanceBehavior)
+    assert isinstance(built.machine.nav, Navigator) and built.machine.nav.config is navigation
     data = {"guidance": {"kind": "guidance", "speed_walker_mps": 0.25, "wait_s": 3}}
     config = config_from_dict(data, tmp_path / "robot.toml")
     assert config.guidance.kind == "guidance"
@@ -620,20 +627,32 @@ def test_registered_as_kind_guidance_with_its_options(tmp_path: Path) -> None:
         config_from_dict(bad, tmp_path / "robot.toml")
 
 
+async def test_every_kind_builds_an_async_behavior() -> None:
+    from behaviors.behavior import Behavior
+
+    for kind, entry in BEHAVIORS.items():
+        behavior = entry.build(entry.config(), NavigationConfig())
+        assert isinstance(behavior, Behavior), kind
+        behavior.set_fault(None)  # every behaviour takes the app's fault report
+        decision = await behavior.update(Estimate(seq=0, stamp=0.0, odom=Pose2D()), None, 0.0)
+        assert isinstance(decision, Decision) and decision.velocity is not None, kind
+
+
 def test_the_navigator_is_built_only_when_needed() -> None:
     behavior = GuidanceBehavior(GuidanceConfig())  # behaviors/navigation.py may not exist yet
     assert behavior.config.area_distance_m == 3.0
 
 
 def test_now_is_the_only_time_source() -> None:
-    tree = ast.parse((ROOT / "behaviors" / "guidance.py").read_text())
-    imported = {
-        alias.name
-        for node in ast.walk(tree)
-        if isinstance(node, ast.Import | ast.ImportFrom)
-        for alias in node.names
-    } | {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
-    assert not imported & {"time", "datetime", "asyncio"}
+    for path in sorted((ROOT / "behaviors" / "guidance").glob("*.py")):
+        tree = ast.parse(path.read_text())
+        imported = {
+            alias.name
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Import | ast.ImportFrom)
+            for alias in node.names
+        } | {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+        assert not imported & {"time", "datetime", "asyncio"}, path
 
 
 async def test_a_whole_guidance_with_the_real_navigator() -> None:

@@ -1,4 +1,4 @@
-"""SimBase: limits, ramps, odometry, command timeout, bumper, trace."""
+"""KinematicBase: limits, ramps, odometry, command timeout, bumper, trace."""
 
 from __future__ import annotations
 
@@ -10,12 +10,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drivers.sim.config import KinematicBaseConfig
-from drivers.sim.kinematic_base import SimBase
+from drivers.sim.kinematic_base import KinematicBase
 from tests.helpers import ManualClock as Clock
 
 
 async def drive(
-    base: SimBase, clock: Clock, v: tuple[float, float, float], seconds: float, rate: float = 10.0
+    base: KinematicBase,
+    clock: Clock,
+    v: tuple[float, float, float],
+    seconds: float,
+    rate: float = 10.0,
 ) -> None:
     for _ in range(round(seconds * rate)):
         await base.set_velocity(*v)
@@ -24,7 +28,7 @@ async def drive(
 
 async def test_ramps_up_at_the_acceleration_limit_and_caps_speed() -> None:
     clock = Clock()
-    base = SimBase(KinematicBaseConfig(), clock)
+    base = KinematicBase(KinematicBaseConfig(), clock)
     await drive(base, clock, (2.0, 0.0, 0.0), 1.0)
     state = await base.state()
     assert math.isclose(state.velocity.vx, 0.4, abs_tol=1e-6)  # 0.4 m/s^2 for 1 s
@@ -35,7 +39,7 @@ async def test_ramps_up_at_the_acceleration_limit_and_caps_speed() -> None:
 async def test_a_full_circle_returns_to_the_start() -> None:
     clock = Clock()
     cfg = KinematicBaseConfig(max_accel_mps2=100.0, max_alpha_radps2=100.0)
-    base = SimBase(cfg, clock)
+    base = KinematicBase(cfg, clock)
     omega = 0.5
     await drive(base, clock, (0.25, 0.0, omega), 2 * math.pi / omega, rate=100)
     pose = (await base.state()).pose
@@ -47,7 +51,7 @@ async def test_a_full_circle_returns_to_the_start() -> None:
 
 async def test_sideways_motion_is_rotated_into_the_world() -> None:
     clock = Clock()
-    base = SimBase(
+    base = KinematicBase(
         KinematicBaseConfig(start_pose=[1.0, 2.0, math.pi / 2], max_accel_mps2=100.0), clock
     )
     await drive(base, clock, (0.5, 0.0, 0.0), 2.0, rate=100)
@@ -57,7 +61,7 @@ async def test_sideways_motion_is_rotated_into_the_world() -> None:
 
 async def test_stops_without_commands_and_on_bumper() -> None:
     clock = Clock()
-    base = SimBase(KinematicBaseConfig(), clock)
+    base = KinematicBase(KinematicBaseConfig(), clock)
     await drive(base, clock, (0.4, 0.0, 0.0), 2.0)
     clock.t += 2.0  # no command: the base times out and ramps down
     assert (await base.state()).velocity.vx == 0.0
@@ -71,7 +75,7 @@ async def test_stops_without_commands_and_on_bumper() -> None:
 async def test_trace_records_every_command(tmp_path: Path) -> None:
     clock = Clock()
     trace = tmp_path / "runs" / "commands.jsonl"
-    base = SimBase(KinematicBaseConfig(trace=str(trace)), clock)
+    base = KinematicBase(KinematicBaseConfig(trace=str(trace)), clock)
     await base.open()
     await drive(base, clock, (0.1, 0.0, 0.2), 0.5)
     await base.close()
@@ -82,7 +86,10 @@ async def test_trace_records_every_command(tmp_path: Path) -> None:
         "vx": 0.0,
         "vy": 0.0,
         "omega": 0.0,
+        "source": "close",
+        "ok": True,
     }
+    assert {line["source"] for line in lines[:-1]} == {"command"}
 
 
 @settings(max_examples=50, deadline=None)
@@ -99,7 +106,7 @@ def test_velocity_never_exceeds_limits_nor_jumps(commands) -> None:
     async def run() -> None:
         clock = Clock()
         cfg = KinematicBaseConfig()
-        base = SimBase(cfg, clock)
+        base = KinematicBase(cfg, clock)
         previous = (await base.state()).velocity
         for vx, vy, w, dt in commands:
             await base.set_velocity(vx, vy, w)

@@ -13,9 +13,8 @@ import numpy as np
 from drivers.clock import MonotonicClock
 from robotapp.common.types import CameraMount, DepthFrame, Intrinsics
 from robotapp.perception.passthrough import PassThroughPipeline
-from robotapp.runtime.mailbox import LatestMailbox
 from robotapp.runtime.systemd import Notifier
-from robotapp.runtime.worker import PerceptionWorker
+from robotapp.runtime.worker import LatestMailbox, PerceptionWorker
 
 
 def test_mailbox_keeps_only_the_latest_and_counts_drops() -> None:

@@ -448,7 +448,7 @@ def test_robotapp_run_drives_the_fake_board(
         "guidance.kind=constant",  # request 0.1 m/s forward, so real speeds flow
     ]
     # the CLI's logging setup would replace pytest's log capture: keep pytest's
-    monkeypatch.setattr(cli, "setup_logging", lambda level: None)
+    monkeypatch.setattr(cli.common, "setup_logging", lambda level: None)
     with caplog.at_level(logging.INFO):
         assert cli.main(argv) == 0, caplog.text
     assert f"link up on {board.path}" in caplog.text
@@ -465,3 +465,4 @@ def test_robotapp_run_drives_the_fake_board(
     check_board_record(board)
     lines = [json.loads(line) for line in trace.read_text().splitlines()]
     assert max(line["vx"] for line in lines) > 0.0 and lines[-1]["vx"] == 0.0
+    assert lines[-1]["source"] == "close" and all(line["ok"] for line in lines)

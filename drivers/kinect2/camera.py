@@ -19,17 +19,17 @@ Contract, beyond :class:`~drivers.camera.DepthCamera`'s:
   closed, and reopened after ``reconnect_initial_s``, the wait doubling after each
   failed attempt up to ``reconnect_max_s``, until it delivers a frame again (logged
   once) or ``stop()``. Meanwhile ``frames()`` just yields nothing: the app's
-  perception goes stale and the motion governor stops the robot. ``state`` says
-  "ok" or "reconnecting".
+  perception goes stale and the motion governor stops the robot. ``state`` (and
+  :attr:`status_text`) says "ok" or "reconnecting".
 - A frame's ``seq`` counts the frames this camera has emitted (from 0, across
   restarts); ``stamp`` is ``clock.now()`` when the device thread received it (the
   clock must be safe to read from another thread: the monotonic one is; the virtual
   clock is only for the simulated world); ``source_stamp`` is the device's own
   timestamp in seconds; ``intrinsics`` come from the device's camera parameters;
   ``mount`` is the configured pose on the base. The camera does not know the
-  odometry: ``odom`` is ``odom_source()`` when the composition sets that callable
-  (read on the event loop when the frame is handed on), else the default
-  ``Pose2D()``, as a frame without odometry has everywhere.
+  odometry: ``odom`` is ``odom_source()`` once the composition has given that callable
+  with :meth:`set_odometry_source` (read on the event loop when the frame is handed on),
+  else the default ``Pose2D()``, as a frame without odometry has everywhere.
 - ``stop()`` ends any iteration promptly and joins the device thread (which stops the
   streams and closes the device), at most ``frame_timeout_s`` + 1 s; idempotent.
 
@@ -64,6 +64,7 @@ from drivers.kinect2.registration import (
     sd_intrinsics,
     undistorted_to_sd,
 )
+from robotapp.common.limited_log import LimitedLogger
 from robotapp.common.types import DepthFrame, Intrinsics, Pose2D, depth_problem
 
 log = logging.getLogger("drivers.kinect2")
@@ -113,7 +114,7 @@ class Kinect2Camera(DepthCamera):
         self.config = config
         self.clock = clock
         self.backend = backend
-        #: set by the composition to stamp frames with the robot's odometry (None: Pose2D())
+        #: stamps frames with the robot's odometry (set_odometry_source; None: Pose2D())
         self.odom_source: Callable[[], Pose2D] | None = None
         self.mount = config.mount()
         self.state = "stopped"
@@ -129,7 +130,17 @@ class Kinect2Camera(DepthCamera):
         self._stopped = asyncio.Event()
         self._failure: str | None = None
         self._seq = 0
-        self._bad_logged = 0
+        self._bad_log = LimitedLogger(log)  # the first 5 bad frames, then one in 100
+
+    # -- the interface's optional capabilities -------------------------------------
+    checks_depth = True  # in the device thread, before the frame takes the handoff slot
+
+    def set_odometry_source(self, source: Callable[[], Pose2D]) -> None:
+        self.odom_source = source
+
+    @property
+    def status_text(self) -> str | None:
+        return self.state
 
     # -- lifecycle ----------------------------------------------------------------
     async def start(self) -> None:
@@ -331,11 +342,9 @@ class Kinect2Camera(DepthCamera):
             problem = depth_problem(depth, intrinsics)
         if problem is not None:
             self.stats.count_bad(problem)
-            self._bad_logged += 1
-            if self._bad_logged <= 5 or self._bad_logged % 100 == 0:
-                log.warning(
-                    "kinect2: frame dropped: %s (%d bad so far)", problem, self.stats.bad_frames
-                )
+            self._bad_log.warning(
+                "kinect2: frame dropped: %s (%d bad so far)", problem, self.stats.bad_frames
+            )
             return
         captured = _Captured(stamp, depth, intrinsics, source_stamp)
         with self._lock:

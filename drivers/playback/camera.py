@@ -49,6 +49,8 @@ PACES = ("recorded", "fast")
 class PlaybackCamera(DepthCamera):
     """Replays the recording at ``config.path`` on ``clock``'s time."""
 
+    checks_depth = True  # as it loads each file, to name the file when it skips one
+
     def __init__(self, config: PlaybackCameraConfig, clock: Clock) -> None:
         super().__init__()
         self.config = config

@@ -29,9 +29,9 @@ While the link is down:
   :meth:`stop`) is always accepted and never raises.
 
 :attr:`status_text` is "ok" or "reconnecting: <reason>" (for the app's STATUS= line);
-each change of the link's state is logged once. ``trace`` receives one JSON line per
-posted command: ``{"t", "vx", "vy", "omega", "source", "ok"}`` with ``source`` one of
-"command", "resend", "hold", "connect", "close".
+each change of the link's state is logged once. ``trace`` receives one line per posted
+command (:mod:`drivers.velocity_trace`), ``source`` one of "command", "resend", "hold",
+"connect", "close" and ``ok`` whether the robot accepted it; the worker thread writes it.
 """
 
 from __future__ import annotations
@@ -44,14 +44,14 @@ import logging
 import math
 import threading
 import time
-from pathlib import Path
-from typing import IO, Any
+from typing import Any
 from urllib.parse import quote, urlsplit
 
 from drivers.base import MobileBase
 from drivers.clock import Clock
 from drivers.errors import DriverError
 from drivers.robotino.rest_config import RobotinoRestConfig
+from drivers.velocity_trace import VelocityTrace
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
 
 log = logging.getLogger("drivers.robotino.rest")
@@ -156,7 +156,7 @@ class RobotinoRestBase(MobileBase):
         self._thread: threading.Thread | None = None
         # the worker's own
         self._conn: http.client.HTTPConnection | None = None
-        self._trace: IO[str] | None = None
+        self._trace: VelocityTrace | None = None
         self._last_post_at = -math.inf
         self.seq = -1  # the robot's odometry sequence number, last read
         self.posts = 0  # commands the robot accepted
@@ -172,10 +172,7 @@ class RobotinoRestBase(MobileBase):
         if self._thread is not None:
             return
         if self.config.trace:
-            try:
-                self._trace = await asyncio.to_thread(_open_trace, Path(self.config.trace))
-            except OSError as exc:
-                raise DriverError(f"cannot open base.trace {self.config.trace}: {exc}") from exc
+            self._trace = await asyncio.to_thread(VelocityTrace, self.config.trace)
         self._thread = threading.Thread(target=self._work, name="robotino-rest", daemon=True)
         self._thread.start()
         deadline = time.monotonic() + self.config.open_timeout_s
@@ -428,15 +425,7 @@ class RobotinoRestBase(MobileBase):
             self.posts += 1
         finally:
             if self._trace is not None:
-                line = {"t": round(self.clock.now(), 6), "vx": command.vx, "vy": command.vy}
-                line |= {"omega": command.omega, "source": source, "ok": ok}
-                try:
-                    self._trace.write(json.dumps(line) + "\n")
-                except OSError as exc:
-                    log.error(
-                        "base.trace %s: write failed (%s): tracing stopped", self.config.trace, exc
-                    )
-                    self._trace = None
+                self._trace.write(self.clock.now(), command, source, ok)
 
     def _read_odometry(self) -> None:
         data = self._request("GET", ODOMETRY_PATH)
@@ -554,11 +543,5 @@ class RobotinoRestBase(MobileBase):
         with self._cond:
             self._link_ok = False
         if self._trace is not None:
-            with contextlib.suppress(OSError):
-                self._trace.close()
+            self._trace.close()
             self._trace = None
-
-
-def _open_trace(path: Path) -> IO[str]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return path.open("a", buffering=1, encoding="utf-8")

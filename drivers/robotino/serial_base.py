@@ -17,6 +17,11 @@ makes the motion governor stop and back off. A lost port is reopened (with a new
 handshake) with backoff up to ``reconnect_max_s``; the link is up again at the first
 valid reply. ``close()`` sends zero speeds (a few frames), then the thread ends.
 ``status_text`` says the link state in one line.
+
+``trace`` (:mod:`drivers.velocity_trace`) receives one line per ``set_velocity`` and
+``stop`` (``ok`` false for a command refused: link down or not finite) and the zero of
+``close()`` (source "close"); the I/O thread writes them after each frame, never the
+event loop.
 """
 
 from __future__ import annotations
@@ -24,7 +29,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import glob
-import json
 import logging
 import math
 import os
@@ -34,8 +38,6 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
-from typing import IO
 
 import serial
 
@@ -55,6 +57,8 @@ from drivers.robotino.serial_protocol import (
     set_emergency_bumper,
     set_motor_speed,
 )
+from drivers.velocity_trace import VelocityTrace
+from robotapp.common.limited_log import LimitedLogger
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
 
 log = logging.getLogger("drivers.robotino.serial")
@@ -134,8 +138,10 @@ class RobotinoSerialBase(MobileBase):
         self._thread: threading.Thread | None = None
         self._closing = threading.Event()
         self._wake_r, self._wake_w = -1, -1
-        self._trace: IO[str] | None = None
-        self._trace_queue: deque[tuple[float, Velocity]] = deque(maxlen=10_000)
+        self._trace: VelocityTrace | None = None
+        # (t, command, source, ok) for the I/O thread to write
+        self._trace_queue: deque[tuple[float, Velocity, str, bool]] = deque(maxlen=10_000)
+        self._bad_payload_log = LimitedLogger(log)
 
     # -- the MobileBase interface (event loop; never blocks) ------------------------
     async def open(self) -> None:
@@ -161,23 +167,29 @@ class RobotinoSerialBase(MobileBase):
         now = self.clock.now()
         with self._lock:
             self._check_thread()
-            self._trace_queue.append((now, command))
             if not command.is_finite():
+                self._trace_queue.append((now, command, "command", False))
                 self._command, self._command_time = ZERO_VELOCITY, now
                 raise DriverError(f"robotino_serial base: non-finite command {command}")
             if not self._link_up:
+                self._trace_queue.append((now, command, "command", False))
                 self._command, self._command_time = ZERO_VELOCITY, now
                 raise DriverError(f"robotino_serial base on {self._where()}: {self._status}")
+            self._trace_queue.append((now, command, "command", True))
             self._command, self._command_time = command, now
 
     async def stop(self) -> None:
         """Zero speeds from the next frame on. Never raises: with the link down the board's
         own watchdog has stopped the motors."""
+        self._zero("command")
+
+    def _zero(self, source: str) -> None:
+        """Command zero now; traced with ``source`` while the I/O thread runs."""
         now = self.clock.now()
         with self._lock:
             self._command, self._command_time = ZERO_VELOCITY, now
             if self._thread is not None:
-                self._trace_queue.append((now, ZERO_VELOCITY))
+                self._trace_queue.append((now, ZERO_VELOCITY, source, True))
 
     async def state(self) -> BaseState:
         """Odometry, measured velocity and bumper of the last reply, stamped at its arrival.
@@ -196,7 +208,7 @@ class RobotinoSerialBase(MobileBase):
     async def close(self) -> None:
         """Zero speeds (a few frames), then the I/O thread ends and the port closes.
         Idempotent."""
-        await self.stop()
+        self._zero("close")
         thread = self._thread
         if thread is None:
             return
@@ -233,9 +245,7 @@ class RobotinoSerialBase(MobileBase):
     # -- the I/O thread -----------------------------------------------------------------
     def _open_blocking(self) -> None:
         if self.config.trace and self._trace is None:
-            path = Path(self.config.trace)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._trace = path.open("a", buffering=1, encoding="utf-8")
+            self._trace = VelocityTrace(self.config.trace)
         if self._wake_r < 0:
             self._wake_r, self._wake_w = os.pipe()
             os.set_blocking(self._wake_r, False)
@@ -358,8 +368,7 @@ class RobotinoSerialBase(MobileBase):
             log.log(_LOG_LEVELS[level], "Robotino I/O board says: %s", text)
         for problem in reply.problems:
             self.stats.bad_payloads += 1
-            if self.stats.bad_payloads <= 5 or self.stats.bad_payloads % 100 == 0:
-                log.warning("robotino_serial: tag skipped: %s", problem)
+            self._bad_payload_log.warning("robotino_serial: tag skipped: %s", problem)
         if reply.power is not None:
             self.power = reply.power
         with self._lock:
@@ -374,25 +383,25 @@ class RobotinoSerialBase(MobileBase):
 
     def _run(self) -> None:
         backoff = FIRST_BACKOFF_S
-        failures = 0
+        reopen_failures = LimitedLogger(log, first=3, every=20)  # reset at each reopening
         next_poll = time.monotonic()
         while not self._closing.is_set():
             if self._serial is None:
                 try:
                     self._connect()
                 except Exception as exc:  # DriverError, or a bug: reported, retried
-                    failures += 1
                     if not isinstance(exc, DriverError):
                         log.exception("robotino_serial: reopening failed unexpectedly")
                     self._link_down(f"{exc} (reconnecting, next try in {backoff:.1f} s)")
-                    if failures <= 3 or failures % 20 == 0:
-                        log.error("robotino_serial: reopen failed (%d): %s", failures, exc)
+                    reopen_failures.error(
+                        "robotino_serial: reopen failed (%d): %s", reopen_failures.count + 1, exc
+                    )
                     self._write_trace()
                     self._sleep(backoff)
                     backoff = min(2 * backoff, self.config.reconnect_max_s)
                     continue
                 self.stats.reconnects += 1
-                failures, backoff = 0, FIRST_BACKOFF_S
+                reopen_failures.count, backoff = 0, FIRST_BACKOFF_S
                 next_poll = time.monotonic()
             try:
                 self._poll()
@@ -527,14 +536,12 @@ class RobotinoSerialBase(MobileBase):
         self._wake_r = self._wake_w = -1
 
     def _write_trace(self) -> None:
+        """(I/O thread) Write the queued commands to the trace, or drop them without one."""
         if self._trace is None:
             self._trace_queue.clear()
             return
         while self._trace_queue:
-            t, v = self._trace_queue.popleft()
-            self._trace.write(
-                json.dumps({"t": round(t, 6), "vx": v.vx, "vy": v.vy, "omega": v.omega}) + "\n"
-            )
+            self._trace.write(*self._trace_queue.popleft())
 
 
 def _xyw(v: Velocity) -> tuple[float, float, float]:

@@ -51,7 +51,7 @@ class KinematicBaseConfig(BaseLimitsConfig):
 
 
 @dataclass
-class SimBaseConfig(BaseLimitsConfig):
+class SimWorldBaseConfig(BaseLimitsConfig):
     """``[base] kind = "sim"``: the robot of the closed-loop world; it starts at the
     scenario's ``[robot] start``."""
 

@@ -1,4 +1,4 @@
-"""SimBase: a holonomic kinematic base with velocity and acceleration limits.
+"""KinematicBase: a holonomic kinematic base with velocity and acceleration limits.
 
 Model, per integration step dt (at most 10 ms): the commanded body velocity
 u = (vx, vy, omega) is clamped to |vx|, |vy| <= v_max and |omega| <= omega_max;
@@ -8,19 +8,18 @@ heading first, then the body-frame step rotated into the world:
 yaw <- yaw + omega dt, (x, y) <- (x, y) + R(yaw) (vx, vy) dt.
 Like a real Robotino, the base stops (u = 0) when no command arrived for
 ``command_timeout_s``. ``press_bumper()`` simulates contact; the bumper then
-reads true and the base stops until ``release_bumper()``.
+reads true and the base stops until ``release_bumper()``. ``trace`` receives one line
+per command (:mod:`drivers.velocity_trace`; the zero of ``close()`` has source "close").
 """
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
-from typing import IO
 
 from drivers.base import MobileBase
 from drivers.clock import Clock
 from drivers.sim.config import BaseLimitsConfig
+from drivers.velocity_trace import VelocityTrace
 from robotapp.common.types import BaseState, Pose2D, Velocity
 
 _MAX_STEP_S = 0.01
@@ -34,7 +33,7 @@ def _approach(current: float, target: float, max_delta: float) -> float:
     return current + _clip(target - current, max_delta)
 
 
-class SimBase(MobileBase):
+class KinematicBase(MobileBase):
     """Simulated holonomic base integrating odometry on the given clock."""
 
     def __init__(self, config: BaseLimitsConfig, clock: Clock, start: Pose2D | None = None) -> None:
@@ -49,15 +48,16 @@ class SimBase(MobileBase):
         self._last_command_time = -math.inf
         self._last_update = clock.now()
         self._bumper = False
-        self._trace: IO[str] | None = None
+        self._trace: VelocityTrace | None = None
+        self._trace_source = "command"  # "close" from close() on
         self.commands: list[tuple[float, Velocity]] = []  # last commands, for inspection
         self.command_count = 0
 
     async def open(self) -> None:
+        """Open the ``trace`` file, when configured (DriverError naming it on failure)."""
+        self._trace_source = "command"
         if self.config.trace and self._trace is None:
-            path = Path(self.config.trace)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._trace = path.open("a", buffering=1, encoding="utf-8")
+            self._trace = VelocityTrace(self.config.trace)
 
     def _integrate(self, now: float) -> None:
         """Advance velocity and pose from the last update to ``now``."""
@@ -91,9 +91,7 @@ class SimBase(MobileBase):
         self.commands.append((now, self._command))
         del self.commands[:-1000]
         if self._trace is not None:
-            self._trace.write(
-                json.dumps({"t": round(now, 6), "vx": vx, "vy": vy, "omega": omega}) + "\n"
-            )
+            self._trace.write(now, self._command, self._trace_source)
 
     async def state(self) -> BaseState:
         now = self.clock.now()
@@ -108,6 +106,8 @@ class SimBase(MobileBase):
         self._bumper = False
 
     async def close(self) -> None:
+        """Stop (traced with source "close"), then close the trace file."""
+        self._trace_source = "close"
         await self.stop()
         if self._trace is not None:
             self._trace.close()

@@ -2,7 +2,7 @@
 
 :class:`SimWorld` owns the scenario's people (:class:`~robotapp.world.motion.PeopleMotion`),
 the renderer and the robot. Its :class:`SimWorldBase` is the app's mobile base (a
-:class:`~drivers.sim.kinematic_base.SimBase` starting at the scenario's
+:class:`~drivers.sim.kinematic_base.KinematicBase` starting at the scenario's
 ``[robot] start``, so odometry = world pose), and its :class:`SimCamera` renders
 frame k at scenario time k / fps from where that base is at that instant: the
 app's own velocity commands move the view, and ``follow_robot`` people follow
@@ -26,7 +26,7 @@ from drivers.camera import DepthCamera
 from drivers.clock import Clock, sleep_unless
 from drivers.errors import DriverError
 from drivers.sim.config import BaseLimitsConfig
-from drivers.sim.kinematic_base import SimBase
+from drivers.sim.kinematic_base import KinematicBase
 from robotapp.common.types import DepthFrame, Pose2D
 from robotapp.world.motion import PeopleMotion
 from robotapp.world.render import DepthRenderer
@@ -44,7 +44,7 @@ class FrameTruth:
     people: tuple[PersonTruth, ...]
 
 
-class SimWorldBase(SimBase):
+class SimWorldBase(KinematicBase):
     """The world's robot: a kinematic base starting at the scenario's robot pose."""
 
 

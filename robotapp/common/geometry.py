@@ -81,6 +81,22 @@ def world_to_optical(points_world: np.ndarray, odom: Pose2D, mount: CameraMount)
     return inverse_transform(p, rotation, centre)
 
 
+def optical_from_world(odom: Pose2D, mount: CameraMount) -> tuple[np.ndarray, np.ndarray]:
+    """(R_ow (3, 3), t_ow (3,)): p_opt = R_ow p_world + t_ow, the inverse of
+    :func:`world_from_optical` composed once (for many points per frame):
+    R_ow = R_bo^T R_wb^T, t_ow = -R_bo^T (R_wb^T t_wb + t_bo)."""
+    r_wb, t_wb = world_from_base(odom)
+    r_bo, t_bo = base_from_optical(mount)
+    return r_bo.T @ r_wb.T, -r_bo.T @ (r_wb.T @ t_wb + t_bo)
+
+
+def rot_2d(angles: np.ndarray) -> np.ndarray:
+    """(..., 2, 2) rotations of the plane by ``angles`` (radians, any shape):
+    Rot(theta) = [[cos theta, -sin theta], [sin theta, cos theta]]."""
+    c, s = np.cos(angles), np.sin(angles)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
 def relative_to(pose: Pose2D, position: tuple[float, float]) -> tuple[float, float]:
     """(distance m, bearing degrees) of a world ``position`` from ``pose``; bearing 0 is
     straight ahead (the heading), positive to the left: (forward, left) = Rz(yaw)^T (p - t)."""
@@ -127,6 +143,21 @@ def backproject(
     pixels[:, 0] = cols * step
     pixels[:, 1] = rows * step
     return points, pixels
+
+
+def backproject_pixels(
+    u: np.ndarray, v: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics
+) -> np.ndarray:
+    """(N, 3) optical points of image points (u, v) (any pixel coordinates, not only a
+    depth image's grid) with depths Z: X = (u - cx) Z / fx, Y = (v - cy) Z / fy, Z."""
+    return np.stack(
+        [
+            (u - intrinsics.cx) * depth / intrinsics.fx,
+            (v - intrinsics.cy) * depth / intrinsics.fy,
+            depth,
+        ],
+        axis=1,
+    )
 
 
 def transform(points: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:

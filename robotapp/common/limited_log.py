@@ -21,6 +21,10 @@ class LimitedLogger:
         self.every = every
         self.count = 0
 
+    def reset(self) -> None:
+        """Start counting again (the problem went away; its next report is a first one)."""
+        self.count = 0
+
     def log(self, level: int, msg: str, *args: Any, **kwargs: Any) -> bool:
         """Count one report; log it if the rule lets it through. Returns whether it did."""
         self.count += 1

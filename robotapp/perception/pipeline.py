@@ -1,60 +1,45 @@
-"""The first half of the paper's pipeline on one depth frame (paper III-A and III-B).
+"""The perception pipeline of the paper (ECMR 2017): a small facade over detection and
+tracking for one depth frame at a time.
 
-frame -> back-projection (every ``point_step``-th pixel) -> ground removal (RANSAC,
-checked against the mount) -> Euclidean clustering into segments -> local sliding
-templates T1..T5 (5 l ROIs per segment), or the dense sliding window baseline ->
-jet colour encoding (as the model's metadata says) -> Fast R-CNN scoring with
-onnxruntime -> per-segment vote, threshold, NMS -> detections with 3D positions in
-the camera and world frames -> the tracker (Kalman filter, Hungarian association
-and HMM per person, :mod:`robotapp.perception.tracking.tracker`) -> tracked people.
+Detection (paper III-A and III-B), :meth:`ProposalPipeline.run`: the depth region
+proposals and the corridor's clearance
+(:func:`~robotapp.perception.detection.proposals.propose`: back-projection, ground
+removal, clustering, templates T1..T5 with 5 l ROIs per segment or the dense sliding
+window baseline; clearance c = min { x : p in C } of the non-ground points) -> jet colour
+encoding as the model's metadata says (:meth:`Detector.encode`) -> Fast R-CNN scoring
+with onnxruntime, per-segment vote, threshold, NMS, and each detection's body centre
+X = (u - cx) d / fx, Y = (v - cy) d / fy, Z = d in the camera and world frames
+(:meth:`Detector.detect`). No state: a :class:`PipelineResult` with per-stage timings.
 
-:meth:`ProposalPipeline.run` returns the first half (no state) with per-stage
-timings; :meth:`ProposalPipeline.process` is the :class:`PerceptionPipeline`
-interface for the app's worker: :meth:`run`, then the tracker (stage
-``tracking``), a :class:`PeopleEstimate` with the frame's detections, the tracked
-``people`` and the driving corridor's clearance (the nearest non-ground point ahead of
-the base, :mod:`robotapp.perception.clearance`). Bad input never raises out of
-:meth:`process`: a frame with no valid pixels, NaNs, no floor in view or another
-resolution gives an estimate with no (or correct) detections and the reason in
-``notes``.
+Tracking (paper III-C), :meth:`ProposalPipeline.track`: the result's detections through
+the tracker (Kalman filter, Hungarian association and class HMM per person,
+:mod:`robotapp.perception.tracking.tracker`, stage ``tracking``) into a
+:class:`PeopleEstimate` with the frame's detections, the tracked ``people`` and the
+clearance (:mod:`robotapp.perception.clearance`).
+
+:meth:`ProposalPipeline.process` = :meth:`run` then :meth:`track`: the
+:class:`PerceptionPipeline` interface for the app's worker; its only state is the
+tracker's. Bad input never raises out of it: a frame with no valid pixels, NaNs, no floor
+in view or another resolution gives an estimate with no (or correct) detections and the
+reason in ``notes``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from time import perf_counter  # stage timings only; no decision reads it
 
-import numpy as np
-
-from robotapp.common.geometry import (
-    backproject,
-    base_from_optical,
-    transform,
-    world_from_base,
-)
 from robotapp.common.options import option
 from robotapp.common.types import DepthFrame
-from robotapp.perception.clearance import corridor_clearance
-from robotapp.perception.detection.clustering import ClusterConfig, cluster
-from robotapp.perception.detection.detector import Detector, DetectorConfig, resize_nearest
-from robotapp.perception.detection.encoding import jet_encode
-from robotapp.perception.detection.ground import GroundConfig, GroundResult, remove_ground
-from robotapp.perception.detection.templates import TemplateConfig, dsw_rois, local_templates
+from robotapp.perception.detection.clustering import ClusterConfig
+from robotapp.perception.detection.detector import Detector, DetectorConfig, to_world_floor
+from robotapp.perception.detection.ground import GroundResult
+from robotapp.perception.detection.proposals import ProposalConfig, Proposals, propose
+from robotapp.perception.detection.templates import TemplateConfig
 from robotapp.perception.detection.types import Detection, RoiSet, Segment, StageTimes
 from robotapp.perception.tracking.tracker import Tracker, TrackerConfig
 from robotapp.perception.types import PeopleEstimate
-
-#: Heights of the clearance's corridor (m above the floor, base frame). Lower points are
-#: floor or what the base rolls over: CLEARANCE_MIN_HEIGHT_M for the non-ground points
-#: (ground removal has taken the floor band already), CLEARANCE_MIN_HEIGHT_NO_GROUND_M for
-#: the DSW baseline, which removes no ground (above the floor's depth noise at 3 m).
-#: Points more than CLEARANCE_ABOVE_CAMERA_M above the camera (the robot's highest part)
-#: pass over the robot.
-CLEARANCE_MIN_HEIGHT_M = 0.05
-CLEARANCE_MIN_HEIGHT_NO_GROUND_M = 0.10
-CLEARANCE_ABOVE_CAMERA_M = 0.10
 
 
 @dataclass
@@ -62,7 +47,11 @@ class ProposalPipelineConfig:
     """``[perception] kind = "proposals"``: the paper's depth proposals + Fast R-CNN."""
 
     model: str = option(
-        "", "ONNX Fast R-CNN model (docs/detector-model.md); required", path="file", required=True
+        "",
+        "ONNX Fast R-CNN model (shipped: models/detector.onnx, its card models/README.md); "
+        "required",
+        path="file",
+        required=True,
     )
     threads: int = option(2, "onnxruntime intra-op threads", min=1, max=64)
     score_threshold: float = option(0.9, "keep detections scoring at least this", min=0, max=1)
@@ -97,7 +86,7 @@ class ProposalPipelineConfig:
 
 @dataclass
 class PipelineResult:
-    """One frame through the pipeline."""
+    """One frame through detection (:meth:`ProposalPipeline.run`)."""
 
     detections: list[Detection]
     segments: list[Segment]
@@ -111,8 +100,6 @@ class PipelineResult:
 
 class ProposalPipeline:
     """Depth frame in, detections and tracked people out (see the module docstring)."""
-
-    tracks = True  # takes the [tracking] options (robotapp.runtime.app.build_pipeline)
 
     def __init__(
         self,
@@ -130,151 +117,71 @@ class ProposalPipeline:
                 nms_iou=config.nms_iou,
             )
         )
-        meta = self.detector.meta
-        self.encoding = meta.encoding
-        self.encoding_range = tuple(meta.encoding_range_m or (0.5, 8.0))
-        self.ground_config = GroundConfig()
-        self.cluster_config = ClusterConfig(method=config.clustering)
-        self.template_config = TemplateConfig(
-            positions=config.positions, stride_px=float(config.stride_px)
+        #: the proposal stages' settings (:func:`propose`)
+        self.proposal_config = ProposalConfig(
+            point_step=config.point_step,
+            rois=config.rois,
+            clustering=ClusterConfig(method=config.clustering),
+            templates=TemplateConfig(positions=config.positions, stride_px=float(config.stride_px)),
+            corridor_half_width_m=config.corridor_half_width_m,
+            corridor_max_range_m=config.corridor_max_range_m,
         )
-        #: the clearance of the frame last through :meth:`proposals` (:meth:`run` puts it
-        #: in its result); one worker thread calls the pipeline
-        self.last_clearance_m: float | None = None
 
-    # -- the PerceptionPipeline interface ---------------------------------------------------
     def process(self, frame: DepthFrame) -> PeopleEstimate:
-        result = self.run(frame)
+        """The :class:`PerceptionPipeline` interface: :meth:`run`, then :meth:`track`."""
+        return self.track(frame, self.run(frame))
+
+    def proposals(self, frame: DepthFrame) -> Proposals:
+        """The frame's segments, ROIs (or the DSW ROIs) and clearance, with the proposal
+        stages' timings and notes (:func:`propose`)."""
+        return propose(frame.depth, frame.intrinsics, frame.mount, self.proposal_config)
+
+    def run(self, frame: DepthFrame) -> PipelineResult:
+        """Detection on one frame (no tracker, no state), with per-stage milliseconds."""
+        found = self.proposals(frame)
+        times = found.times
+        detections: list[Detection] = []
+        if len(found.rois):
+            tick = perf_counter()
+            image, source = self.detector.encode(frame.depth)
+            times.ms["encoding"] = _ms(tick)
+            tick = perf_counter()
+            detections = self.detector.detect(
+                image,
+                found.rois,
+                found.segments,
+                to_world_floor(frame.mount, frame.odom),
+                frame.intrinsics,
+                source_size=source,
+            )
+            times.ms["detector"] = _ms(tick)
+        return PipelineResult(
+            detections,
+            found.segments,
+            found.rois,
+            found.ground,
+            times,
+            found.notes,
+            clearance_m=found.clearance_m,
+        )
+
+    def track(self, frame: DepthFrame, result: PipelineResult) -> PeopleEstimate:
+        """``result`` (:meth:`run` of ``frame``) through the tracker: the estimate, its
+        ``stage_ms`` the result's timings plus ``tracking`` (``result`` is not changed)."""
         tick = perf_counter()
         people = self.tracker.update(result.detections, frame)
-        result.times.ms["tracking"] = _ms(tick)
+        tracking_ms = _ms(tick)
         return PeopleEstimate(
             seq=frame.seq,
             stamp=frame.stamp,
             odom=frame.odom,
             people=people,
             detections=tuple(result.detections),
-            stage_ms=dict(result.times.ms),
+            stage_ms={**result.times.ms, "tracking": tracking_ms},
             notes=tuple(result.notes),
             clearance_m=result.clearance_m,
             proposal_boxes=result.rois.boxes,
         )
-
-    # -- the stages ---------------------------------------------------------------------------
-    def proposals(
-        self, frame: DepthFrame, times: StageTimes, notes: list[str]
-    ) -> tuple[list[Segment], RoiSet, GroundResult | None]:
-        """Segments and their ROIs (or the DSW ROIs) of one frame; sets
-        :attr:`last_clearance_m` (from the non-ground points, or for the DSW baseline from
-        all points above :data:`CLEARANCE_MIN_HEIGHT_NO_GROUND_M`)."""
-        self.last_clearance_m = None
-        tick = perf_counter()
-        depth = np.where(np.isfinite(frame.depth), frame.depth, 0.0).astype(np.float32)
-        points, pixels = backproject(depth, frame.intrinsics, self.config.point_step)
-        times.ms["backproject"] = _ms(tick)
-        if self.config.rois == "dsw":
-            tick = perf_counter()
-            self.last_clearance_m = self.clearance(points, frame, CLEARANCE_MIN_HEIGHT_NO_GROUND_M)
-            times.ms["clearance"] = _ms(tick)
-            tick = perf_counter()
-            rois = dsw_rois(frame.intrinsics, frame.mount, self.template_config)
-            times.ms["templates"] = _ms(tick)
-            return [], rois, None
-        if len(points) == 0:
-            notes.append("no valid depth pixel")
-            return (
-                [],
-                local_templates([], frame.intrinsics, frame.mount, self.template_config),
-                None,
-            )
-        tick = perf_counter()
-        ground = remove_ground(points, frame.mount, self.ground_config)
-        times.ms["ground"] = _ms(tick)
-        if not ground.accepted:
-            notes.append(f"ground: {ground.reason}")
-        tick = perf_counter()
-        keep = ground.keep_mask
-        above = points[keep]
-        segments = cluster(above, pixels[keep], frame.mount, self.cluster_config)
-        times.ms["clustering"] = _ms(tick)
-        tick = perf_counter()
-        self.last_clearance_m = self.clearance(above, frame, CLEARANCE_MIN_HEIGHT_M)
-        times.ms["clearance"] = _ms(tick)
-        tick = perf_counter()
-        rois = local_templates(segments, frame.intrinsics, frame.mount, self.template_config)
-        times.ms["templates"] = _ms(tick)
-        return segments, rois, ground
-
-    def clearance(
-        self, points_optical: np.ndarray, frame: DepthFrame, min_height_m: float
-    ) -> float | None:
-        """:func:`corridor_clearance` of optical-frame points, moved into the base frame
-        (p_base = R_bo p_opt + t_bo), between ``min_height_m`` and the camera's height plus
-        :data:`CLEARANCE_ABOVE_CAMERA_M`, in the configured corridor.
-
-        Only the points with 0 < x_base <= range and |y_base| <= half width (the first two
-        rows of the transform, two matrix-vector products) are moved: the tests the
-        corridor makes, done first because they are cheap and leave a fraction of the
-        points (a qHD frame at point_step 2: 0.1-0.4 ms instead of 0.3-0.55 ms)."""
-        if len(points_optical) == 0:
-            return None
-        r_bo, t_bo = base_from_optical(frame.mount)
-        max_range = self.config.corridor_max_range_m
-        half_width = self.config.corridor_half_width_m
-        dtype = points_optical.dtype
-        ahead = points_optical @ r_bo[0].astype(dtype) + dtype.type(t_bo[0])
-        side = points_optical @ r_bo[1].astype(dtype) + dtype.type(t_bo[1])
-        near = (ahead > 0.0) & (ahead <= max_range) & (np.abs(side) <= half_width)
-        candidates = points_optical.take(np.flatnonzero(near), axis=0)
-        return corridor_clearance(
-            transform(candidates, r_bo, t_bo),
-            half_width,
-            min_height_m,
-            frame.mount.z + CLEARANCE_ABOVE_CAMERA_M,
-            max_range,
-        )
-
-    def encode(self, frame: DepthFrame) -> tuple[np.ndarray, tuple[int, int] | None]:
-        """The colour-encoded depth image the detector scores, as the model's metadata
-        says, and the ``source_size`` to pass to :meth:`Detector.score` with it (None:
-        the image is at depth-image resolution)."""
-        if self.encoding == "jet-minmax":  # min and max over the whole image
-            return jet_encode(frame.depth, mode="minmax"), None
-        # a fixed range: encode the depth already resized to the model's input
-        lo, hi = self.encoding_range
-        meta = self.detector.meta
-        small = resize_nearest(frame.depth, meta.input_height, meta.input_width)
-        return jet_encode(small, mode="fixed", min_m=lo, max_m=hi), frame.depth.shape[:2]
-
-    def run(self, frame: DepthFrame) -> PipelineResult:
-        """The whole first half on one frame, with per-stage milliseconds."""
-        times = StageTimes()
-        notes: list[str] = []
-        segments, rois, ground = self.proposals(frame, times, notes)
-        detections: list[Detection] = []
-        if len(rois):
-            tick = perf_counter()
-            image, source = self.encode(frame)
-            times.ms["encoding"] = _ms(tick)
-            tick = perf_counter()
-            detections = self.detector.detect(
-                image, rois, segments, _to_world(frame), frame.intrinsics, source_size=source
-            )
-            times.ms["detector"] = _ms(tick)
-        return PipelineResult(
-            detections, segments, rois, ground, times, notes, clearance_m=self.last_clearance_m
-        )
-
-
-def _to_world(frame: DepthFrame) -> Callable[[np.ndarray], np.ndarray]:
-    """optical (N, 3) -> world (N, 2): camera mount, then the frame's odometry pose."""
-    r_ob, t_ob = base_from_optical(frame.mount)
-    r_bw, t_bw = world_from_base(frame.odom)
-
-    def to_world(points: np.ndarray) -> np.ndarray:
-        return transform(transform(points, r_ob, t_ob), r_bw, t_bw)[:, :2]
-
-    return to_world
 
 
 def _ms(since: float) -> float:

@@ -125,11 +125,11 @@ SECTIONS: dict[str, Section] = {
         "speaker driver", _kinds(factory.SPEAKERS), "log", checks=_checks(factory.SPEAKERS)
     ),
     "perception": Section(
-        "perception pipeline", {k: cfg for k, (cfg, _) in PIPELINES.items()}, "passthrough"
+        "perception pipeline", {k: entry.config for k, entry in PIPELINES.items()}, "passthrough"
     ),
     "tracking": Section("people tracker", plain=TrackerConfig),
     "guidance": Section(
-        "guidance behaviour", {k: cfg for k, (cfg, _) in BEHAVIORS.items()}, "hold"
+        "guidance behaviour", {k: entry.config for k, entry in BEHAVIORS.items()}, "hold"
     ),
     "navigation": Section("navigation goals", plain=NavigationConfig),
     "motion": Section("motion governor", plain=MotionConfig),

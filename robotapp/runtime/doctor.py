@@ -212,7 +212,7 @@ async def check_base(kind: str, base: MobileBase, timeout_s: float) -> CheckResu
                 f"{'PRESSED' if state.bumper else 'free'}; zero velocity sent",
             )
     except TimeoutError:
-        link = getattr(base, "status_text", None)  # a real base's own account of its link
+        link = base.status_text  # a real base's own account of its link
         why = f" ({link})" if isinstance(link, str) and link and link != "ok" else ""
         result = CheckResult(name, False, f"no answer within {timeout_s:g} s{why}", fix)
     except Exception as exc:
@@ -251,7 +251,7 @@ async def check_speech(
 def check_model(config: AppConfig) -> CheckResult:
     """Build the perception pipeline as the app does, run its detector once (blocking:
     call it in a worker thread)."""
-    from robotapp.runtime.app import build_pipeline
+    from robotapp.runtime.build import build_pipeline
 
     kind = config.perception.kind
     name = f"model ({kind})"
@@ -332,7 +332,7 @@ async def run_checks(
 ) -> list[CheckResult]:
     """Build the configured devices and run every check; ``report`` sees each result as
     soon as it is known. Never raises for a device problem: it is a failed check."""
-    from robotapp.runtime.app import resolve_camera_options
+    from robotapp.runtime.build import resolve_camera_options
 
     clock = clock or MonotonicClock()
     results: list[CheckResult] = []

@@ -27,6 +27,7 @@ from typing import TypeVar
 
 from drivers.base import MobileBase
 from drivers.clock import Clock
+from robotapp.common.limited_log import LimitedLogger
 from robotapp.common.options import option
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
 from robotapp.runtime.events import EventLog
@@ -122,6 +123,7 @@ class MotionGovernor:
         self._error_until = -math.inf  # zeros until then, after a driver error
         self._next_try = -math.inf  # no base call before then (backoff)
         self._consecutive_errors = 0
+        self._error_log = LimitedLogger(log, first=3, every=50)  # per streak of failures
         self._shutting_down = False
         self.reason = "starting"
         self.last_state: BaseState | None = None
@@ -190,6 +192,7 @@ class MotionGovernor:
         self.sent += 1
         if state is not None:
             self._consecutive_errors = 0
+            self._error_log.reset()
         return command
 
     async def run(self) -> None:
@@ -240,15 +243,10 @@ class MotionGovernor:
         self._next_try = now + backoff if self._consecutive_errors > 1 else now
         self._last_sent = ZERO_VELOCITY  # resume from rest: the base may have stopped itself
         self._set_reason("driver_error")
-        if self._consecutive_errors <= 3 or self._consecutive_errors % 50 == 0:
-            log.error(
-                "base %s failed (%s: %s), %d in a row; stopping motors, retry in %.2f s",
-                call,
-                type(exc).__name__,
-                exc,
-                self._consecutive_errors,
-                backoff,
-            )
+        self._error_log.error(
+            "base %s failed (%s: %s), %d in a row; stopping motors, retry in %.2f s",
+            *(call, type(exc).__name__, exc, self._consecutive_errors, backoff),
+        )
         try:
             await _within(self.base.stop(), self.period / 2)
         except Exception as stop_exc:

@@ -10,8 +10,8 @@ frame per recorded frame, a frame whose depth cannot be read included (drawn wit
 reading and the reason).
 
 Per frame the network runs once: ``pipeline.run(frame)`` gives the ROIs (the proposals
-drawn) and the detections, then ``pipeline.tracker.update(detections, frame)`` the
-tracks, as :meth:`ProposalPipeline.process` does. With an events file the guidance
+drawn) and the detections, then ``pipeline.track(frame, result)`` the tracks, as
+:meth:`ProposalPipeline.process` does. With an events file the guidance
 state, the last spoken line and the decision follow the events, lined up by
 :func:`robotapp.view.frame.frame_event_time`.
 """
@@ -24,7 +24,6 @@ import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from time import perf_counter
 from typing import Any
 
 import numpy as np
@@ -205,17 +204,4 @@ def _view_of(
         return ViewFrame(frame, estimate)
     frame = DepthFrame(seq, stamp, depth, intrinsics, mount, odom, stamp)
     result = pipeline.run(frame)
-    tick = perf_counter()
-    people = pipeline.tracker.update(result.detections, frame)
-    result.times.ms["tracking"] = (perf_counter() - tick) * 1e3
-    estimate = PeopleEstimate(
-        seq=seq,
-        stamp=stamp,
-        odom=odom,
-        people=people,
-        detections=tuple(result.detections),
-        stage_ms=dict(result.times.ms),
-        notes=tuple(result.notes),
-        clearance_m=result.clearance_m,
-    )
-    return ViewFrame(frame, estimate, np.asarray(result.rois.boxes))
+    return ViewFrame(frame, pipeline.track(frame, result), np.asarray(result.rois.boxes))

@@ -280,9 +280,16 @@ class LiveView:
         return m.ImageAnnotations(timestamp=stamp, points=points, texts=texts)
 
     def _scene(self, m: Any, view: ViewFrame, stamp: Any) -> Any:
+        """The map as a SceneUpdate: the robot with its area, the routes, the tracks."""
+        entities = [self._robot_entity(m, view, stamp)]
+        entities += self._route_entities(m, view, stamp)
+        entities += self._track_entities(m, view, stamp)
+        return m.SceneUpdate(entities=entities)
+
+    def _robot_entity(self, m: Any, view: ViewFrame, stamp: Any) -> Any:
+        """The robot: a cylinder, its heading and its area of interest."""
         pose = view.frame.odom
-        entities = []
-        robot = m.SceneEntity(
+        return m.SceneEntity(
             timestamp=stamp,
             frame_id="odom",
             id="robot",
@@ -313,7 +320,10 @@ class LiveView:
             ],
             lines=[self._area_line(m, pose)],
         )
-        entities.append(robot)
+
+    def _route_entities(self, m: Any, view: ViewFrame, stamp: Any) -> list[Any]:
+        """The stairs and elevator routes from home, the decided one highlighted."""
+        entities = []
         nav = self.navigation
         for name, route in (("stairs", nav.stairs_route), ("elevator", nav.elevator_route)):
             goal = (view.decision or {}).get("goal")
@@ -344,6 +354,11 @@ class LiveView:
                     ],
                 )
             )
+        return entities
+
+    def _track_entities(self, m: Any, view: ViewFrame, stamp: Any) -> list[Any]:
+        """Each track: a body-sized ellipsoid, its velocity arrow and its class label."""
+        entities = []
         for t in view.estimate.people:
             cls = CLASSES[int(np.argmax(t.class_probs))]
             rgb = self.style.colour(cls)
@@ -391,7 +406,7 @@ class LiveView:
                     ],
                 )
             )
-        return m.SceneUpdate(entities=entities)
+        return entities
 
     def _area_line(self, m: Any, pose: Any) -> Any:
         """The area of interest: a wedge of radius area_distance_m, +-area_half_angle_deg."""

@@ -37,7 +37,14 @@ from typing import NamedTuple
 import numpy as np
 
 from robotapp.common.classes import CLASSES
-from robotapp.common.types import Intrinsics
+from robotapp.common.geometry import (
+    backproject_pixels,
+    base_from_optical,
+    transform,
+    world_from_base,
+)
+from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+from robotapp.perception.detection.encoding import jet_encode
 from robotapp.perception.detection.model_meta import ENCODINGS, ModelError, ModelMeta
 from robotapp.perception.detection.types import Detection, RoiSet, Segment
 
@@ -94,9 +101,10 @@ class DetectorConfig:
             )
 
 
-class Decision(NamedTuple):
+class SegmentChoice(NamedTuple):
     """One kept detection of :func:`decide`: the ROI whose regressed box it is, the
-    winning class, and how many proposals of its segment voted for it (1 for DSW)."""
+    winning class, and how many proposals of its segment voted for it (1 for DSW). (Not
+    the behaviour's :class:`behaviors.behavior.Decision`.)"""
 
     roi: int
     label: int
@@ -182,7 +190,7 @@ def decide(
     threshold: float,
     nms_iou: float,
     background_votes: bool = False,
-) -> list[Decision]:
+) -> list[SegmentChoice]:
     """The paper's test-time decision, on already computed network outputs.
 
     ``scores`` (R, 6) softmax, ``boxes`` (R, 6, 4) regressed per class, ``rois`` for
@@ -209,7 +217,7 @@ def decide(
     if their argmax over all six classes is not background and its score >=
     ``threshold`` (votes = 1).
     Then greedy NMS across all candidates (IoU > ``nms_iou`` suppressed, class
-    agnostic: one person, one detection). Returns the kept decisions, highest
+    agnostic: one person, one detection). Returns the kept choices, highest
     score first.
     """
     scores = np.asarray(scores)
@@ -226,13 +234,13 @@ def decide(
         votes_of = np.argmax(scores, axis=1)
     else:
         votes_of = np.argmax(scores[:, 1:], axis=1) + 1
-    cands: list[Decision] = []
+    cands: list[SegmentChoice] = []
     # DSW ROIs: every ROI individually.
     dsw = np.flatnonzero(seg < 0)
     if dsw.size:
         lab = np.argmax(scores[dsw], axis=1)  # no vote: background is a class here
         ok = (lab != 0) & (scores[dsw, lab] >= threshold)
-        cands += [Decision(int(i), int(c), 1) for i, c in zip(dsw[ok], lab[ok], strict=True)]
+        cands += [SegmentChoice(int(i), int(c), 1) for i, c in zip(dsw[ok], lab[ok], strict=True)]
     # Segment proposals: majority vote per segment.
     for s in np.unique(seg[seg >= 0]):
         idx = np.flatnonzero(seg == s)
@@ -245,7 +253,7 @@ def decide(
         voters = idx[votes_of[idx] == winner]
         best = int(voters[np.argmax(scores[voters, winner])])
         if scores[best, winner] >= threshold:
-            cands.append(Decision(best, winner, int(counts[winner])))
+            cands.append(SegmentChoice(best, winner, int(counts[winner])))
     if not cands:
         return []
     cand_boxes = np.array([boxes[d.roi, d.label] for d in cands])
@@ -306,6 +314,19 @@ class Detector:
         x = (small.astype(np.float32) - self._mean) * self._scale
         return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
 
+    def encode(self, depth: np.ndarray) -> tuple[np.ndarray, tuple[int, int] | None]:
+        """The colour-encoded depth image this model scores, as its metadata says, and the
+        ``source_size`` to pass to :meth:`score` with it (None: the image is at
+        depth-image resolution). "jet-minmax": jet over the image's own min and max;
+        "jet-fixed": jet over the model's fixed range, of the depth already nearest-resized
+        to the model's input (the same pixels as resizing the encoded image)."""
+        meta = self.meta
+        if meta.encoding == "jet-minmax":
+            return jet_encode(depth, mode="minmax"), None
+        lo, hi = tuple(meta.encoding_range_m or (0.5, 8.0))
+        small = resize_nearest(depth, meta.input_height, meta.input_width)
+        return jet_encode(small, mode="fixed", min_m=lo, max_m=hi), depth.shape[:2]
+
     def score(
         self, image_rgb: np.ndarray, rois: RoiSet, source_size: tuple[int, int] | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -365,7 +386,7 @@ class Detector:
         ``math.isfinite(det.distance_m)`` before tracking).
         """
         scores, boxes = self.score(image_rgb, rois, source_size)
-        decisions = decide(
+        choices = decide(
             scores,
             boxes,
             rois,
@@ -373,13 +394,11 @@ class Detector:
             self.config.nms_iou,
             self.config.background_votes,
         )
-        return place(
-            decisions, scores, boxes, rois, segments, to_world, intrinsics, distance_for_box
-        )
+        return place(choices, scores, boxes, rois, segments, to_world, intrinsics, distance_for_box)
 
 
 def place(
-    decisions: Sequence[Decision],
+    choices: Sequence[SegmentChoice],
     scores: np.ndarray,
     boxes: np.ndarray,
     rois: RoiSet,
@@ -388,47 +407,46 @@ def place(
     intrinsics: Intrinsics,
     distance_for_box: Callable[[np.ndarray], float | None] | None = None,
 ) -> list[Detection]:
-    """Turn decisions into :class:`Detection`s with positions.
+    """Turn segment choices into :class:`Detection`s with positions.
 
     With distance d, box centre u = (x1 + x2)/2, v = (y1 + y2)/2, the body centre in
-    the optical frame is X = (u - cx) d / fx, Y = (v - cy) d / fy, Z = d; ``to_world``
-    maps (N, 3) optical points to (N, 2) world points on the floor (dropping height).
+    the optical frame is X = (u - cx) d / fx, Y = (v - cy) d / fy, Z = d
+    (:func:`~robotapp.common.geometry.backproject_pixels`); ``to_world`` maps (N, 3)
+    optical points to (N, 2) world points on the floor (dropping height; a frame's:
+    :func:`to_world_floor`).
     """
     by_index = {s.index: s for s in segments}
-    dets: list[tuple[Decision, tuple[float, ...], float]] = []
-    for dec in decisions:
-        box = boxes[dec.roi, dec.label].astype(np.float64)
-        seg = int(rois.segment[dec.roi])
+    dets: list[tuple[SegmentChoice, tuple[float, ...], float]] = []
+    for choice in choices:
+        box = boxes[choice.roi, choice.label].astype(np.float64)
+        seg = int(rois.segment[choice.roi])
         if seg >= 0:
             if seg not in by_index:
-                raise ValueError(f"ROI {dec.roi} refers to segment {seg}, which is not given")
+                raise ValueError(f"ROI {choice.roi} refers to segment {seg}, which is not given")
             dist = float(by_index[seg].centroid_optical[2])
         else:
             got = distance_for_box(box) if distance_for_box is not None else None
             dist = float(got) if got is not None else math.nan
-        dets.append((dec, tuple(float(v) for v in box), dist))
+        dets.append((choice, tuple(float(v) for v in box), dist))
     if not dets:
         return []
     d = np.array([x[2] for x in dets])
     b = np.array([x[1] for x in dets])
-    u = 0.5 * (b[:, 0] + b[:, 2])
-    v = 0.5 * (b[:, 1] + b[:, 3])
-    optical = np.stack(
-        [(u - intrinsics.cx) * d / intrinsics.fx, (v - intrinsics.cy) * d / intrinsics.fy, d],
-        axis=1,
+    optical = backproject_pixels(
+        0.5 * (b[:, 0] + b[:, 2]), 0.5 * (b[:, 1] + b[:, 3]), d, intrinsics
     )
     world = np.full((len(dets), 2), np.nan)
     finite = np.isfinite(d)
     if finite.any():
         world[finite] = np.asarray(to_world(optical[finite]), np.float64).reshape(-1, 2)
     out = []
-    for k, (dec, box, dist) in enumerate(dets):
+    for k, (choice, box, dist) in enumerate(dets):
         out.append(
             Detection(
                 box=box,  # type: ignore[arg-type]
-                label=dec.label,
-                scores=np.asarray(scores[dec.roi], np.float64).copy(),
-                segment=int(rois.segment[dec.roi]),
+                label=choice.label,
+                scores=np.asarray(scores[choice.roi], np.float64).copy(),
+                segment=int(rois.segment[choice.roi]),
                 distance_m=dist,
                 position_optical=(
                     float(optical[k, 0]),
@@ -436,7 +454,21 @@ def place(
                     float(optical[k, 2]),
                 ),
                 position_world=(float(world[k, 0]), float(world[k, 1])),
-                votes=dec.votes,
+                votes=choice.votes,
             )
         )
     return out
+
+
+def to_world_floor(mount: CameraMount, odom: Pose2D) -> Callable[[np.ndarray], np.ndarray]:
+    """The ``to_world`` of :meth:`Detector.detect` for a frame: (N, 3) optical points ->
+    (N, 2) world floor points (x, y), p_world = R_wb (R_bo p_opt + t_bo) + t_wb
+    (:func:`~robotapp.common.geometry.base_from_optical`, then
+    :func:`~robotapp.common.geometry.world_from_base`), the height dropped."""
+    r_bo, t_bo = base_from_optical(mount)
+    r_wb, t_wb = world_from_base(odom)
+
+    def to_world(points: np.ndarray) -> np.ndarray:
+        return transform(transform(points, r_bo, t_bo), r_wb, t_wb)[:, :2]
+
+    return to_world

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robotapp.common.geometry import base_from_optical
+from robotapp.common.geometry import base_from_optical, inverse_transform, transform
 from robotapp.common.types import CameraMount, Intrinsics
 from robotapp.perception.detection.types import RoiSet, Segment
 
@@ -182,9 +182,9 @@ def local_templates(
 
     # Floor point under the centroid, back in the optical frame, projected.
     rot, t = base_from_optical(mount)
-    base = cent @ rot.T + t
+    base = transform(cent, rot, t)
     base[:, 2] = 0.0
-    floor = (base - t) @ rot
+    floor = inverse_transform(base, rot, t)
     in_front = floor[:, 2] > 1e-6
     safe_z = np.where(in_front, floor[:, 2], 1.0)
     v_floor = np.where(

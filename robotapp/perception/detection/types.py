@@ -1,4 +1,4 @@
-"""What the first half of the pipeline hands on: segments, ROIs, detections.
+"""What detection hands on (paper III-A and III-B): segments, ROIs, detections.
 
 Frames: camera optical (x right, y down, z forward), base (x forward, y left, z up,
 floor z = 0), world = odometry frame. Boxes are (x1, y1, x2, y2) in pixels of the

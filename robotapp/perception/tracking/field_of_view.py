@@ -22,36 +22,32 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robotapp.common.geometry import base_from_optical, world_from_base
+from robotapp.common.geometry import optical_from_world, project, transform
 from robotapp.common.types import CameraMount, Intrinsics, Pose2D
 
 
 class FloorProjector:
     """World floor points -> image pixels for one frame, the transform computed once:
-    p_o = A p_w + b with A = R_bo^T R_wb^T and b = -R_bo^T (R_wb^T t_wb + t_bo)."""
+    p_o = A p_w + b with A = R_bo^T R_wb^T and b = -R_bo^T (R_wb^T t_wb + t_bo)
+    (:func:`~robotapp.common.geometry.optical_from_world`), then the pinhole
+    (:func:`~robotapp.common.geometry.project`)."""
 
     def __init__(self, intrinsics: Intrinsics, mount: CameraMount, odom: Pose2D) -> None:
-        r_wb, t_wb = world_from_base(odom)
-        r_bo, t_bo = base_from_optical(mount)
         self.intrinsics = intrinsics
-        self.a = r_bo.T @ r_wb.T
-        self.b = -r_bo.T @ (r_wb.T @ t_wb + t_bo)
+        self.a, self.b = optical_from_world(odom, mount)
 
     def optical(self, points_world: np.ndarray) -> np.ndarray:
         """(N, 2) floor points (z = 0) or (N, 3) points -> (N, 3) optical points."""
         p = np.asarray(points_world, dtype=np.float64).reshape(len(points_world), -1)
-        if p.shape[1] == 2:
+        if p.shape[1] == 2:  # z = 0: the first two columns of A
             return p @ self.a[:, :2].T + self.b
-        return p @ self.a.T + self.b
+        return transform(p, self.a, self.b)
 
     def pixels(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u, v, Z) of (N, 2) floor points; u, v NaN where Z <= 0."""
         opt = self.optical(points_world)
-        z = opt[:, 2]
-        k = self.intrinsics
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = np.where(z > 0, 1.0 / z, np.nan)
-        return k.fx * opt[:, 0] * inv + k.cx, k.fy * opt[:, 1] * inv + k.cy, z
+        u, v = project(opt, self.intrinsics)
+        return u, v, opt[:, 2]
 
 
 @dataclass(frozen=True)

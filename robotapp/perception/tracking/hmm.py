@@ -1,4 +1,4 @@
-"""The class estimator of one track: a hidden Markov model over the classes (paper III-C).
+"""The class estimator of each track: a hidden Markov model over the classes (paper III-C).
 
 Hidden state x_t in K = 6 classes (:data:`~robotapp.perception.types.CLASSES`,
 background first); observation c_t = the class the detector gave the track's
@@ -21,6 +21,16 @@ missed in one frame is likely missed in the next), so counting each as independe
 evidence would overstate it. :meth:`ClassModel.correct` takes a weight w in [0, 1]
 and uses the likelihood M[:, c]^w (w = dt f0: the same evidence per second whatever
 the rate; w = 1 is the paper's recursion).
+
+One implementation of the step, vectorised over tracks: :meth:`ClassModel.step` takes
+the (N, K) beliefs B_t-1 of N tracks (one row each) and their observations c (N,),
+-1 where a track has none, and gives
+
+    B_t[i] = eta_i * M^w[:, c_i] * (T^T B_t-1[i])    (c_i >= 0)
+    B_t[i] = eta_i * (T^T B_t-1[i])                   (c_i = -1; eta_i = 1 but rounding)
+
+for all rows at once (the tracker passes its T(dt) and w every frame); one belief (K,)
+with one observation (an int, or None for none) works the same way.
 """
 
 from __future__ import annotations
@@ -70,16 +80,32 @@ class ClassModel:
         return int(self.prior.shape[0])
 
     def start(self, observed: int) -> np.ndarray:
-        """b_1 = eta * prior * M[:, c_1]."""
-        return _normalise(self.prior * self.measurement[:, observed], self.prior)
+        """b_1 = eta * prior * M[:, c_1]: the prior corrected by the first observation."""
+        return self.correct(self.prior[None, :], np.array([observed]))[0]
 
-    def predict(self, belief: np.ndarray) -> np.ndarray:
-        """T^T b: one time step without an observation."""
-        return belief @ self.transition
+    def predict(self, beliefs: np.ndarray, transition: np.ndarray | None = None) -> np.ndarray:
+        """T^T b of every row b of ``beliefs`` (row form B T); ``transition`` replaces T
+        (the tracker's T(dt))."""
+        return np.asarray(beliefs) @ (self.transition if transition is None else transition)
 
-    def correct(self, predicted: np.ndarray, observed: int, weight: float = 1.0) -> np.ndarray:
-        """eta * M[:, c]^w * predicted (w = ``weight``; module docstring)."""
-        return _normalise(predicted * self.tempered(weight)[:, observed], predicted)
+    def correct(
+        self, predicted: np.ndarray, observed: np.ndarray | int | None, weight: float = 1.0
+    ) -> np.ndarray:
+        """eta_i * M^w[:, c_i] * predicted[i] of each row i (module docstring), w =
+        ``weight``; rows with c_i = -1 (or None for one belief) only normalised. An
+        observation impossible under every class (eta undefined) leaves that row's
+        prediction, normalised, instead of dividing by zero."""
+        one = np.ndim(predicted) == 1
+        pred = np.asarray(predicted, dtype=np.float64).reshape(-1, self.n_classes)
+        obs = np.asarray(-1 if observed is None else observed).reshape(-1)
+        seen = obs >= 0
+        post = pred.copy()
+        post[seen] *= self.tempered(weight)[:, obs[seen]].T
+        totals = post.sum(axis=1)
+        bad = ~((totals > 0) & (totals < np.inf))
+        post[bad], totals[bad] = pred[bad], pred[bad].sum(axis=1)
+        post /= totals[:, None]
+        return post[0] if one else post
 
     def tempered(self, weight: float) -> np.ndarray:
         """M^w elementwise (w clipped to [0, 1]), cached per w: the tracker asks for the
@@ -95,10 +121,17 @@ class ClassModel:
             m = cache[w] = self.measurement**w
         return m
 
-    def step(self, belief: np.ndarray, observed: int | None) -> np.ndarray:
-        """One frame: predict, then correct with ``observed`` (None: predict only)."""
-        predicted = self.predict(belief)
-        return predicted if observed is None else self.correct(predicted, observed)
+    def step(
+        self,
+        beliefs: np.ndarray,
+        observed: np.ndarray | int | None,
+        transition: np.ndarray | None = None,
+        weight: float = 1.0,
+    ) -> np.ndarray:
+        """One frame of every track: :meth:`predict` with ``transition`` (None: T), then
+        :meth:`correct` with ``observed`` (c_i = -1 / None: the prediction only) and
+        ``weight`` w: B_t[i] = eta_i * M^w[:, c_i] * (T^T B_t-1[i])."""
+        return self.correct(self.predict(beliefs, transition), observed, weight)
 
     def forward(self, observations: Sequence[int | None]) -> np.ndarray:
         """b_t after ``observations`` c_1..c_t (c_1 must be an observation)."""
@@ -108,12 +141,3 @@ class ClassModel:
         for c in observations[1:]:
             belief = self.step(belief, c)
         return belief
-
-
-def _normalise(unnormalised: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """eta * v; an observation impossible under every class (all zero) leaves the
-    belief as it was (``fallback``) instead of dividing by zero."""
-    total = unnormalised.sum()
-    if total > 0.0 and total < np.inf:
-        return unnormalised / total
-    return np.asarray(fallback, dtype=np.float64) / float(np.sum(fallback))

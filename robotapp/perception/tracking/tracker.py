@@ -54,6 +54,7 @@ from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 from scipy.optimize import linear_sum_assignment
 
+from robotapp.common.geometry import rot_2d, world_from_optical
 from robotapp.common.options import option
 from robotapp.common.types import DepthFrame
 from robotapp.perception.detection.types import Detection
@@ -299,7 +300,7 @@ class Tracker:
                 tr.occluded = bool(whole[k]) and self._hidden(tr.box, float(zc[k]), frame.depth)
                 if whole[k] and not tr.occluded:
                     observed[k] = 0  # in view, not hidden, not detected: "background"
-            self._hmm_step(observed, self.transition(dt), min(1.0, dt * self.params.frame_rate_hz))
+            self._hmm_step(observed, dt)
         self.tracks = [tr for tr in self.tracks if not self._dead(tr)]
         for j, det in enumerate(dets):
             if j in matched_dets:
@@ -314,18 +315,17 @@ class Tracker:
             self.tracks.append(tr)
         return tuple(self._report(tr) for tr in self.tracks if tr.age >= cfg.report_min_age)
 
-    def _hmm_step(self, observed: np.ndarray, t_dt: np.ndarray, w: float) -> None:
-        """Every track's HMM at once: b = eta * M^w[:, c] * (T(dt)^T b), or T(dt)^T b
-        where ``observed`` is -1 (the same as :meth:`ClassModel.step` per track)."""
-        beliefs = np.array([tr.belief for tr in self.tracks]) @ t_dt
-        seen = observed >= 0
-        post = beliefs.copy()
-        post[seen] *= self.params.hmm.tempered(w)[:, observed[seen]].T
-        totals = post.sum(axis=1)
-        bad = ~((totals > 0) & (totals < np.inf))  # impossible observation: keep prediction
-        post[bad], totals[bad] = beliefs[bad], beliefs[bad].sum(axis=1)
-        post /= totals[:, None]
-        for tr, b in zip(self.tracks, post, strict=True):
+    def _hmm_step(self, observed: np.ndarray, dt: float) -> None:
+        """Every track's class HMM in one :meth:`ClassModel.step`:
+        b = eta * M^w[:, c] * (T(dt)^T b), w = min(1, dt f0), or only T(dt)^T b where
+        ``observed`` is -1."""
+        beliefs = self.params.hmm.step(
+            np.array([tr.belief for tr in self.tracks]),
+            observed,
+            self.transition(dt),
+            min(1.0, dt * self.params.frame_rate_hz),
+        )
+        for tr, b in zip(self.tracks, beliefs, strict=True):
             tr.belief = b
 
     def _move_boxes(self, u: np.ndarray, v: np.ndarray, zc: np.ndarray) -> None:
@@ -344,12 +344,8 @@ class Tracker:
         """(D, 2, 2): :meth:`observation_cov` of each detection, vectorised."""
         if not len(z):
             return np.zeros((0, 2, 2))
-        odom, mount = frame.odom, frame.mount
-        cam_x = odom.x + math.cos(odom.yaw) * mount.x - math.sin(odom.yaw) * mount.y
-        cam_y = odom.y + math.sin(odom.yaw) * mount.x + math.cos(odom.yaw) * mount.y
-        theta = np.arctan2(z[:, 1] - cam_y, z[:, 0] - cam_x)
-        c, s = np.cos(theta), np.sin(theta)
-        rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (D, 2, 2)
+        camera = world_from_optical(frame.odom, frame.mount)[1]  # the optical centre c
+        rot = rot_2d(np.arctan2(z[:, 1] - camera[1], z[:, 0] - camera[0]))  # (D, 2, 2)
         return rot @ self.params.observation_cov @ np.swapaxes(rot, 1, 2)
 
     def _associate(self, z: np.ndarray, r: np.ndarray) -> list[tuple[int, int]]:

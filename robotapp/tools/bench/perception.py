@@ -11,7 +11,7 @@ model (``robotapp.tools.untrained_model``) is built in the cache (the timing of
 a Fast R-CNN of that shape, not of the trained network). ``onnx_ms.rois_450`` is the
 network alone (one ONNX Runtime run, image + exactly 450 ROIs taken from the
 frames' proposals, repeated where a frame has fewer), median over the timed frames.
-The whole perception includes the tracker (``ProposalPipeline.process``: the first half,
+The whole perception includes the tracker (``ProposalPipeline.process``: detection,
 then the tracker with the committed parameters ``config/params/synthetic.toml``).
 ``tracker_ms.people_50``: one tracker update with 50 people walking in view (detections
 from their true positions plus 5 cm noise, one in five missed each frame, so matched,
@@ -119,9 +119,7 @@ def run_bench(
     for k, frame in enumerate(rendered):
         started = time.perf_counter()
         result = pipeline.run(frame)  # then the tracker: what process() does
-        tick = time.perf_counter()
-        pipeline.tracker.update(result.detections, frame)
-        result.times.ms["tracking"] = (time.perf_counter() - tick) * 1e3
+        stage_ms = pipeline.track(frame, result).stage_ms
         elapsed = (time.perf_counter() - started) * 1e3
         if k < warmup:
             continue
@@ -129,7 +127,7 @@ def run_bench(
         proposals.append(sum(result.times.ms.get(s, 0.0) for s in PROPOSAL_STAGES))
         detector.append(result.times.ms.get("detector", 0.0))
         rois.append(len(result.rois))
-        for name, ms in result.times.ms.items():
+        for name, ms in stage_ms.items():
             stages.setdefault(name, []).append(ms)
         onnx_450.append(_network_ms(pipeline, frame, result.rois.boxes, 450))
     dsw_detector, dsw_rois = [], 0
@@ -223,11 +221,12 @@ def _clustering_methods(frames: list[Any], pipeline: Any, count: int = 10) -> di
 
     out: dict[str, Any] = {}
     for method in ("grid", "dbscan"):
-        config = dataclasses.replace(pipeline.cluster_config, method=method)
+        config = dataclasses.replace(pipeline.proposal_config.clustering, method=method)
         times, segments = [], []
         for frame in frames[:count]:
-            points, pixels = backproject(frame.depth, frame.intrinsics, pipeline.config.point_step)
-            keep = remove_ground(points, frame.mount, pipeline.ground_config).keep_mask
+            step = pipeline.proposal_config.point_step
+            points, pixels = backproject(frame.depth, frame.intrinsics, step)
+            keep = remove_ground(points, frame.mount, pipeline.proposal_config.ground).keep_mask
             started = time.perf_counter()
             found = cluster(points[keep], pixels[keep], frame.mount, config)
             times.append((time.perf_counter() - started) * 1e3)

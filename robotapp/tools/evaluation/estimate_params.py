@@ -5,7 +5,7 @@ indexed as :data:`~robotapp.perception.types.CLASSES` (0 = background), K = 6.
 
 **Measurement model and prior** (the detector on validation proposals). Every ROI r
 of every frame the detector is run on (``pipeline.proposals``, scored by
-``pipeline.detector.score`` on ``pipeline.encode``'s image) gets
+``pipeline.detector.score`` on ``pipeline.detector.encode``'s image) gets
 
 - a label y_r: the class of the non-difficult visible ground-truth box of highest
   IoU if that IoU >= ``MATCH_IOU``; otherwise, if it overlaps a *difficult* box
@@ -70,9 +70,8 @@ from scipy.optimize import linear_sum_assignment
 
 from robotapp.common.classes import CLASSES
 from robotapp.common.types import CameraMount, DepthFrame, Pose2D
-from robotapp.perception.detection.detector import box_iou, decide, place
-from robotapp.perception.detection.types import StageTimes
-from robotapp.perception.pipeline import ProposalPipeline, _to_world
+from robotapp.perception.detection.detector import box_iou, decide, place, to_world_floor
+from robotapp.perception.pipeline import ProposalPipeline
 from robotapp.perception.tracking.hmm import ClassModel
 from robotapp.perception.tracking.params import TrackingParams
 from robotapp.tools.evaluation.run import _difficult, depth_frame_of
@@ -356,11 +355,12 @@ def gather_frame(
     out: Gathered,
 ) -> None:
     """One frame: label and classify its proposals, pair its detections with the truth."""
-    segments, rois, _ = pipeline.proposals(frame, StageTimes(), [])
+    found = pipeline.proposals(frame)
+    segments, rois = found.segments, found.rois
     out.frames += 1
     if not len(rois):
         return
-    image, source = pipeline.encode(frame)
+    image, source = pipeline.detector.encode(frame.depth)
     scores, boxes = pipeline.detector.score(image, rois, source)
     gt_boxes = np.array([a.box for a in annotations], np.float64).reshape(-1, 4)
     labels = label_proposals(
@@ -374,8 +374,9 @@ def gather_frame(
     out.proposals += len(rois)
     out.left_out += int(np.count_nonzero(labels == LEFT_OUT))
     # the detections exactly as Detector.detect makes them, from the same scores
-    decisions = decide(scores, boxes, rois, cfg.score_threshold, cfg.nms_iou, cfg.background_votes)
-    dets = place(decisions, scores, boxes, rois, segments, _to_world(frame), frame.intrinsics)
+    choices = decide(scores, boxes, rois, cfg.score_threshold, cfg.nms_iou, cfg.background_votes)
+    to_world = to_world_floor(frame.mount, frame.odom)
+    dets = place(choices, scores, boxes, rois, segments, to_world, frame.intrinsics)
     dets = [d for d in dets if np.all(np.isfinite(d.position_world))]
     out.detections += len(dets)
     if truth is None or not dets:

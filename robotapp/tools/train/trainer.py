@@ -377,6 +377,95 @@ def train(
             dist.destroy_process_group()
 
 
+def _rank_frames(
+    ctx: Context,
+    data: list[str],
+    val: list[str],
+    image_set: str | None,
+    val_image_set: str | None,
+    config: TrainConfig,
+) -> tuple[list[Any], int]:
+    """This rank's share of the training frames (every world-th from its rank) and the
+    number of frames in all; the validation sources are checked now, not at the first
+    validation."""
+    sources = [s for p in data for s in find_sources(p, image_set)]
+    for path in val:
+        find_sources(path, val_image_set)
+    n_total = sum(len(s.reader) for s in sources)
+    mine = set(range(ctx.rank, n_total, ctx.world))
+    images = load_images(sources, config.encoding, select=lambda k: k in mine)
+    if len(images) < len(mine):
+        log.warning(
+            "%d of this rank's %d frames were unreadable and are left out",
+            len(mine) - len(images),
+            len(mine),
+        )
+    return images, n_total
+
+
+def _starting_point(
+    ctx: Context,
+    model: torch.nn.Module,
+    optimizer: torch.optim.Optimizer,
+    ckpt: Path,
+    resume: bool,
+    init: Path | None,
+) -> tuple[int, list[dict[str, Any]], dict[str, Any] | None]:
+    """(first iteration, validation history, best so far): resumed from the checkpoint
+    (``resume`` and one exists), else fine-tuned from ``init``'s weights, else fresh."""
+    if resume and ckpt.exists():
+        try:
+            state = torch.load(ckpt, map_location=ctx.device, weights_only=False)
+            model.load_state_dict(state["model"])
+            optimizer.load_state_dict(state["optimizer"])
+            start = (state["iteration"], state["history"], state["best"])
+        except Exception as exc:  # torch raises RuntimeError, pickle its own, dicts KeyError
+            raise CheckpointError(
+                f"{ckpt}: cannot resume from it ({type(exc).__name__}: {exc}); a checkpoint "
+                "of another --feature-stride/--width, or a damaged file?"
+            ) from exc
+        if ctx.main:
+            log.info("resumed from %s at iteration %d", ckpt, start[0])
+        return start
+    if init is not None:
+        load_weights(model, init, ctx.device)
+        if ctx.main:
+            log.info("weights from %s (fine-tuning: iteration 0, fresh optimiser)", init)
+    elif resume and ctx.main:
+        log.info("no checkpoint at %s: starting from scratch", ckpt)
+    return 0, [], None
+
+
+def _step(
+    it: int,
+    net: torch.nn.Module,
+    optimizer: torch.optim.Optimizer,
+    batcher: Batcher,
+    config: TrainConfig,
+) -> tuple[float, float, float]:
+    """One SGD step at iteration ``it``: (loss, classification loss, localisation loss)."""
+    for group in optimizer.param_groups:
+        group["lr"] = config.learning_rate(it)
+    x, rois, labels, targets = batcher.batch(it)
+    logits, deltas = net(x, rois)
+    loss, cls_loss, loc_loss = fast_rcnn_loss(logits, deltas, labels, targets, config.loc_weight)
+    if not torch.isfinite(loss):
+        raise FloatingPointError(f"iteration {it}: loss is {loss.item()} (diverged)")
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return float(loss.item()), float(cls_loss.item()), float(loc_loss.item())
+
+
+def _distributed(model: torch.nn.Module, ctx: Context) -> torch.nn.Module:
+    """The module the steps run: ``model`` itself, or wrapped for DDP when world > 1."""
+    if ctx.world == 1:
+        return model
+    return torch.nn.parallel.DistributedDataParallel(
+        model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None
+    )
+
+
 def _train(
     ctx: Context,
     data: list[str],
@@ -392,18 +481,7 @@ def _train(
 ) -> dict[str, Any]:
     torch.set_num_threads(config.threads)
     started = time.perf_counter()
-    sources = [s for p in data for s in find_sources(p, image_set)]
-    for path in val:  # fail now, not at the first validation
-        find_sources(path, val_image_set)
-    n_total = sum(len(s.reader) for s in sources)
-    mine = set(range(ctx.rank, n_total, ctx.world))
-    images = load_images(sources, config.encoding, select=lambda k: k in mine)
-    if len(images) < len(mine):
-        log.warning(
-            "%d of this rank's %d frames were unreadable and are left out",
-            len(mine) - len(images),
-            len(mine),
-        )
+    images, n_total = _rank_frames(ctx, data, val, image_set, val_image_set, config)
     counts = class_counts(images)
     if ctx.main:
         log.info("training on %d frames (this rank %d): %s", n_total, len(images), counts)
@@ -414,34 +492,9 @@ def _train(
     optimizer = torch.optim.SGD(
         model.parameters(), lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay
     )
-    history: list[dict[str, Any]] = []
-    best: dict[str, Any] | None = None
-    start_it = 0
     ckpt = ckpt_dir / CHECKPOINT
-    if resume and ckpt.exists():
-        try:
-            state = torch.load(ckpt, map_location=ctx.device, weights_only=False)
-            model.load_state_dict(state["model"])
-            optimizer.load_state_dict(state["optimizer"])
-            start_it, history, best = state["iteration"], state["history"], state["best"]
-        except Exception as exc:  # torch raises RuntimeError, pickle its own, dicts KeyError
-            raise CheckpointError(
-                f"{ckpt}: cannot resume from it ({type(exc).__name__}: {exc}); a checkpoint "
-                "of another --feature-stride/--width, or a damaged file?"
-            ) from exc
-        if ctx.main:
-            log.info("resumed from %s at iteration %d", ckpt, start_it)
-    elif init is not None:
-        load_weights(model, init, ctx.device)
-        if ctx.main:
-            log.info("weights from %s (fine-tuning: iteration 0, fresh optimiser)", init)
-    elif resume and ctx.main:
-        log.info("no checkpoint at %s: starting from scratch", ckpt)
-    net: torch.nn.Module = model
-    if ctx.world > 1:
-        net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[ctx.device.index] if ctx.device.type == "cuda" else None
-        )
+    start_it, history, best = _starting_point(ctx, model, optimizer, ckpt, resume, init)
+    net = _distributed(model, ctx)
     model.train()
     description = f"GoogLeNet-xxs Fast R-CNN trained by robotapp train on {', '.join(data)}"
     if ctx.main:
@@ -486,32 +539,16 @@ def _train(
     smoothed: float | None = None
     last = start_it
     for it in range(start_it, config.iterations):
-        for group in optimizer.param_groups:
-            group["lr"] = config.learning_rate(it)
-        x, rois, labels, targets = batcher.batch(it)
-        logits, deltas = net(x, rois)
-        loss, cls_loss, loc_loss = fast_rcnn_loss(
-            logits, deltas, labels, targets, config.loc_weight
-        )
-        if not torch.isfinite(loss):
-            raise FloatingPointError(f"iteration {it}: loss is {loss.item()} (diverged)")
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        value = float(loss.item())
+        value, cls_loss, loc_loss = _step(it, net, optimizer, batcher, config)
         smoothed = value if smoothed is None else 0.98 * smoothed + 0.02 * value
         last = it + 1
         if ctx.main and progress is not None:
             progress(last, config.iterations, f"loss {smoothed:.3f}")
         if ctx.main and (last % config.log_every == 0):
+            lr = config.learning_rate(it)
             log.info(
                 "iteration %d/%d: loss %.4f (cls %.4f, loc %.4f), lr %g",
-                last,
-                config.iterations,
-                smoothed,
-                cls_loss.item(),
-                loc_loss.item(),
-                config.learning_rate(it),
+                *(last, config.iterations, smoothed, cls_loss, loc_loss, lr),
             )
         if last % config.val_every == 0 and last < config.iterations:
             evaluate(last)

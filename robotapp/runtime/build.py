@@ -1,0 +1,72 @@
+"""Building one run's parts from the validated configuration (no loop, no I/O).
+
+Each ``[section] kind`` names a registry entry (drivers/factory.py, perception/registry.py,
+behaviors/registry.py) whose ``build`` makes the part; the simulated world's camera and
+base are built together (one world moves both).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from typing import Any
+
+from behaviors.behavior import Behavior
+from behaviors.registry import BEHAVIORS
+from drivers import factory
+from drivers.base import MobileBase
+from drivers.camera import DepthCamera
+from drivers.clock import Clock, MonotonicClock, VirtualClock
+from drivers.speaker import Speaker
+from robotapp.perception.registry import PIPELINES
+from robotapp.perception.types import PerceptionPipeline
+from robotapp.runtime.config import AppConfig
+
+log = logging.getLogger("robotapp")
+
+
+def make_clock(config: AppConfig) -> Clock:
+    """The clock ``[service] clock`` names (virtual only for the simulated world)."""
+    return VirtualClock() if config.service.clock == "virtual" else MonotonicClock()
+
+
+def resolve_camera_options(config: AppConfig) -> Any:
+    """The camera options, with an empty playback path replaced by the built-in sample."""
+    options = config.camera.options
+    if config.camera.kind == "playback" and not options.path:
+        from robotapp.world.sample import default_cache_dir, ensure_sample_recording
+
+        path = ensure_sample_recording(default_cache_dir())
+        log.info("camera: built-in sample recording %s", path)
+        options = dataclasses.replace(options, path=str(path))
+    return options
+
+
+def build_devices(
+    config: AppConfig,
+    clock: Clock,
+    camera: DepthCamera | None = None,
+    base: MobileBase | None = None,
+    speaker: Speaker | None = None,
+) -> tuple[DepthCamera, MobileBase, Speaker]:
+    """The camera, base and speaker of ``[camera]``, ``[base]`` and ``[speech]``; a part
+    given is kept (tests and tools inject their own). The simulated world's camera and base
+    are built together, when neither is given."""
+    if config.camera.kind == "sim" and camera is None and base is None:
+        camera, base = factory.make_sim_world(config.camera.options, config.base.options, clock)
+    camera = camera or factory.make_camera(
+        config.camera.kind, resolve_camera_options(config), clock
+    )
+    base = base or factory.make_base(config.base.kind, config.base.options, clock)
+    speaker = speaker or factory.make_speaker(config.speech.kind, config.speech.options, clock)
+    return camera, base, speaker
+
+
+def build_pipeline(config: AppConfig) -> PerceptionPipeline:
+    """The ``[perception]`` pipeline, given the ``[tracking]`` options."""
+    return PIPELINES[config.perception.kind].build(config.perception.options, config.tracking)
+
+
+def build_behavior(config: AppConfig) -> Behavior:
+    """The ``[guidance]`` behaviour, given the ``[navigation]`` options."""
+    return BEHAVIORS[config.guidance.kind].build(config.guidance.options, config.navigation)

@@ -1,0 +1,131 @@
+"""The tasks of one run, each a loop on the event loop (the App starts and cancels them).
+
+- :func:`camera_loop`: frames into the latest-frame mailbox (the camera interface has
+  checked each one); a failing camera is restarted with backoff, never ends the run.
+- :func:`behavior_loop`: for each new estimate, the behaviour's Decision: its velocity to
+  the governor, its events to the event log, its prompts to the speech queue.
+- :func:`speech_loop`: prompts to the speaker, one at a time; a failing speaker is logged.
+- :func:`service_loop`: systemd watchdog pings while healthy, ``STATUS=`` at its interval.
+- :func:`runtime_limit`: stops the run after ``[service] max_runtime_s``.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import TYPE_CHECKING
+
+from drivers.errors import DriverError
+from robotapp.common.limited_log import LimitedLogger
+
+if TYPE_CHECKING:
+    from robotapp.runtime.app import App
+
+log = logging.getLogger("robotapp")
+
+
+async def camera_loop(app: App) -> None:
+    """Frames into the mailbox until the source ends; a camera failure restarts the camera
+    after min(0.5 s 2^(n-1), camera_retry_max_s) for its n-th failure in a row."""
+    failures = 0
+    while True:
+        try:
+            async for frame in app.camera:
+                app.mailbox.put(frame)
+                app.frames += 1
+                failures = 0
+                app.camera_state = "ok"
+            app.request_stop("camera stream ended")
+            return
+        except Exception as exc:  # any camera failure: restart it, never end the loop
+            failures += 1
+            delay = min(0.5 * 2 ** (failures - 1), app.config.service.camera_retry_max_s)
+            app.camera_state = "reconnecting"
+            log.error(
+                "camera failed (%s); restarting in %.1f s (attempt %d)",
+                exc,
+                delay,
+                failures,
+                exc_info=not isinstance(exc, DriverError),  # a bug, not a device: traceback
+            )
+            app.events.emit("camera_failed", error=str(exc), retry_in_s=delay)
+            await app.bounded(app.camera.stop(), 1.0, "camera.stop")
+            await app.clock.sleep(delay)
+            try:
+                await app.camera.start()
+            except Exception as start_exc:
+                log.error("camera restart failed: %s", start_exc)
+
+
+async def behavior_loop(app: App) -> None:
+    """One Decision per new estimate (the newest when several arrived meanwhile)."""
+    failures = LimitedLogger(log, first=3)
+    while True:
+        await app.estimate_ready.wait()
+        app.estimate_ready.clear()
+        estimate = app.latest_estimate
+        if estimate is None:
+            continue
+        # the governor's view of the base driver
+        app.behavior.set_fault(
+            "base driver error" if app.governor.reason == "driver_error" else None
+        )
+        try:
+            decision = await app.behavior.update(estimate, app.governor.last_state, app.clock.now())
+        except Exception:
+            failures.exception("behaviour failed (%d times); robot held", failures.count + 1)
+            continue
+        if decision.velocity is not None:
+            app.governor.request(decision.velocity)
+        for kind, fields in decision.events:
+            app.events.emit(kind, **fields)
+        for text in decision.say:
+            app.say(text)
+        if decision.state != app.behavior_state:
+            log.info("behaviour: %s -> %s", app.behavior_state or "-", decision.state)
+            app.events.emit("behaviour", state=decision.state, previous=app.behavior_state)
+            app.behavior_state = decision.state
+
+
+async def speech_loop(app: App) -> None:
+    """Speak the queued prompts in order; a failure is logged and the next one spoken."""
+    while True:
+        text = await app.speech.get()
+        try:
+            await app.speaker.say(text)
+        except Exception as exc:  # a failing speaker never stops the app
+            log.warning("speech failed for %r: %s", text, exc or type(exc).__name__)
+            app.events.emit("say_failed", text=text, error=str(exc) or type(exc).__name__)
+            continue
+        app.spoken += 1
+        app.events.emit("say", text=text)
+
+
+async def service_loop(app: App) -> None:
+    """Watchdog pings while healthy, STATUS= every status interval."""
+    service = app.config.service
+    ping_every = app.notifier.watchdog_interval_s if service.watchdog else None
+    tick = min(x for x in (ping_every, service.status_interval_s, 0.5) if x)
+    next_status = app.clock.now()
+    withheld = False
+    while True:
+        now = app.clock.now()
+        healthy, why = app.health()
+        if ping_every is not None:
+            if healthy:
+                app.notifier.watchdog()
+                if withheld:
+                    log.warning("healthy again: watchdog pings resumed")
+                withheld = False
+            elif not withheld:
+                log.error("withholding watchdog pings: %s", why)
+                app.events.emit("unhealthy", why=why)
+                withheld = True
+        if now >= next_status:
+            app.notifier.status(app.status_line())
+            next_status = now + service.status_interval_s
+        await app.clock.sleep(tick)
+
+
+async def runtime_limit(app: App) -> None:
+    await app.clock.sleep(app.config.service.max_runtime_s)
+    app.request_stop(f"max_runtime_s = {app.config.service.max_runtime_s} reached")
