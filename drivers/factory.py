@@ -137,6 +137,17 @@ def make_speaker(kind: str, config: Any, clock: Clock) -> Speaker:
     return _build(SPEAKERS, "speech", kind, config, clock)
 
 
+def make_camera_and_base(
+    camera_kind: str, camera_config: Any, base_kind: str, base_config: Any, clock: Clock
+) -> tuple[DepthCamera, MobileBase]:
+    """The camera and the base of these kinds. Kinds that are part of the closed-loop
+    simulated world (``world``: both "sim", as config validation ensures) are built
+    together: one world moves the robot and renders what its camera sees."""
+    if CAMERAS[camera_kind].world or BASES[base_kind].world:
+        return make_sim_world(camera_config, base_config, clock)
+    return make_camera(camera_kind, camera_config, clock), make_base(base_kind, base_config, clock)
+
+
 def make_sim_world(camera_config: Any, base_config: Any, clock: Clock) -> tuple[Any, Any]:
     """The camera and the base of one closed-loop simulated world (kinds "sim")."""
     from drivers.sim.world import SimWorld

@@ -1,9 +1,12 @@
 """robotapp: people and mobility-aid perception and guidance for a hospital Robotino.
 
-Layers (each imports only those below it): composition (cli, app, config),
-behaviours (``behaviors/``), perception (``robotapp.perception``), tools
-(``robotapp.tools.datasets``, later training and evaluation), hardware abstraction
-(``drivers/``).
+Rooms (docs/architecture.md; tests/test_layers.py keeps them): the command line
+(``robotapp.cli``), the runtime (``robotapp.runtime``: config, composition, loops, the
+motion governor) apart from the tools (``robotapp.tools``: datasets, evaluation,
+training, benchmarks), the operator view (``robotapp.view``), behaviours
+(``behaviors/``), perception (``robotapp.perception``: detection and tracking), the
+simulated world (``robotapp.world``), the hardware abstraction (``drivers/``) and the
+shared vocabulary (``robotapp.common``).
 
 Importing the package limits OpenBLAS (numpy's BLAS) to one thread unless
 ``OPENBLAS_NUM_THREADS`` is already set: our matrices are tiny (N x 3 points times a

@@ -160,7 +160,7 @@ async def test_a_stuck_worker_withholds_the_watchdog_and_the_robot_stops() -> No
         assert await asyncio.wait_for(task, 5) == 0
 
 
-async def test_behaviour_drives_the_base_through_the_governor() -> None:
+async def test_the_behavior_drives_the_base_through_the_governor() -> None:
     app, base = make_app(
         ListCamera(good(40), period=1 / 15),
         "guidance.kind=constant",

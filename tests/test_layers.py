@@ -86,7 +86,7 @@ def test_perception_has_no_asyncio_files_sockets_clocks_drivers_or_tools() -> No
                 assert [a.name for a in node.names] == ["perf_counter"], path
 
 
-def test_behaviours_see_estimates_and_the_vocabulary_never_drivers_or_the_runtime() -> None:
+def test_behaviors_see_estimates_and_the_vocabulary_never_drivers_or_the_runtime() -> None:
     allowed = ("behaviors", MODULES["common"], "robotapp.perception.types")
     assert project_imports_outside("behaviors", allowed) == []
     assert offenders("behaviors", ("asyncio", "socket")) == []

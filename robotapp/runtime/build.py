@@ -50,10 +50,16 @@ def build_devices(
     speaker: Speaker | None = None,
 ) -> tuple[DepthCamera, MobileBase, Speaker]:
     """The camera, base and speaker of ``[camera]``, ``[base]`` and ``[speech]``; a part
-    given is kept (tests and tools inject their own). The simulated world's camera and base
-    are built together, when neither is given."""
-    if config.camera.kind == "sim" and camera is None and base is None:
-        camera, base = factory.make_sim_world(config.camera.options, config.base.options, clock)
+    given is kept (tests and tools inject their own); the simulated world's camera and base
+    come together (:func:`drivers.factory.make_camera_and_base`)."""
+    if camera is None and base is None:
+        camera, base = factory.make_camera_and_base(
+            config.camera.kind,
+            resolve_camera_options(config),
+            config.base.kind,
+            config.base.options,
+            clock,
+        )
     camera = camera or factory.make_camera(
         config.camera.kind, resolve_camera_options(config), clock
     )
