@@ -1,6 +1,6 @@
 """Behaviours: what the robot does with what perception sees. They decide velocity
 requests and prompts; they never touch drivers (the motion governor does)."""
 
-from behaviors.behavior import Behavior, Decision
+from robotapp.behaviors.behavior import Behavior, Decision
 
 __all__ = ["Behavior", "Decision"]

@@ -27,7 +27,8 @@ class Decision:
 
 
 class Behavior(ABC):
-    """What the app runs as ``[guidance]`` (built by :data:`behaviors.registry.BEHAVIORS`)."""
+    """What the app runs as ``[guidance]`` (built from
+    :data:`robotapp.behaviors.registry.BEHAVIORS`)."""
 
     @abstractmethod
     async def update(

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from behaviors.behavior import Behavior, Decision
+from robotapp.behaviors.behavior import Behavior, Decision
 from robotapp.common.options import option
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
 from robotapp.perception.types import PeopleEstimate

@@ -6,11 +6,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from behaviors.behavior import Behavior
-from behaviors.constant import ConstantBehavior, ConstantConfig
-from behaviors.guidance import GuidanceBehavior, GuidanceConfig
-from behaviors.hold import HoldBehavior, HoldConfig
-from behaviors.navigation import NavigationConfig, Navigator
+from robotapp.behaviors.behavior import Behavior
+from robotapp.behaviors.constant import ConstantBehavior, ConstantConfig
+from robotapp.behaviors.guidance import GuidanceBehavior, GuidanceConfig
+from robotapp.behaviors.hold import HoldBehavior, HoldConfig
+from robotapp.behaviors.navigation import NavigationConfig, Navigator
 
 
 @dataclass(frozen=True)

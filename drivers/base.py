@@ -5,7 +5,7 @@ body-frame velocity (m/s, m/s, rad/s), which the caller must repeat at a fixed
 rate (a real Robotino stops after 200 ms without a command); ``await state()``
 returns a :class:`~robotapp.common.types.BaseState`; ``await stop()`` commands zero
 velocity at once; ``await close()`` stops and disconnects. A failure raises
-:class:`~drivers.errors.DriverError`. Only the motion governor calls
+:class:`~robotapp.drivers.errors.DriverError`. Only the motion governor calls
 ``set_velocity``.
 
 Optional capability, declared with its default: :attr:`status_text`, a real base's

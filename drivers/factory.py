@@ -3,7 +3,7 @@
 Each registry maps a ``kind`` to its config dataclass and the dotted path of the
 class implementing the interface; the class is imported only when built, so a
 missing optional dependency of one driver never breaks another, and raises
-:class:`~drivers.errors.DriverUnavailable` saying what to install.
+:class:`~robotapp.drivers.errors.DriverUnavailable` saying what to install.
 """
 
 from __future__ import annotations
@@ -13,18 +13,18 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.base import MobileBase
-from drivers.camera import DepthCamera
-from drivers.clock import Clock
-from drivers.errors import DriverUnavailable
-from drivers.kinect2 import missing_dependency as kinect2_missing
-from drivers.kinect2.config import Kinect2CameraConfig
-from drivers.playback.config import PlaybackCameraConfig
-from drivers.robotino.rest_config import RobotinoRestConfig
-from drivers.robotino.serial_config import RobotinoSerialConfig
-from drivers.sim.config import KinematicBaseConfig, SimCameraConfig, SimWorldBaseConfig
-from drivers.speaker import Speaker
-from drivers.speech.config import LogSpeakerConfig, Pyttsx3SpeakerConfig
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.clock import Clock
+from robotapp.drivers.errors import DriverUnavailable
+from robotapp.drivers.kinect2 import missing_dependency as kinect2_missing
+from robotapp.drivers.kinect2.config import Kinect2CameraConfig
+from robotapp.drivers.playback.config import PlaybackCameraConfig
+from robotapp.drivers.robotino.rest_config import RobotinoRestConfig
+from robotapp.drivers.robotino.serial_config import RobotinoSerialConfig
+from robotapp.drivers.sim.config import KinematicBaseConfig, SimCameraConfig, SimWorldBaseConfig
+from robotapp.drivers.speaker import Speaker
+from robotapp.drivers.speech.config import LogSpeakerConfig, Pyttsx3SpeakerConfig
 
 
 @dataclass(frozen=True)
@@ -54,18 +54,18 @@ class DriverKind:
 CAMERAS: dict[str, DriverKind] = {
     "playback": DriverKind(
         PlaybackCameraConfig,
-        "drivers.playback.camera:PlaybackCamera",
+        "robotapp.drivers.playback.camera:PlaybackCamera",
         "replays a recording folder (docs/recording-format.md)",
     ),
     "sim": DriverKind(
         SimCameraConfig,
-        "drivers.sim.world:SimCamera",
+        "robotapp.drivers.sim.world:SimCamera",
         "renders the closed-loop simulated world of a scenario from the simulated robot",
         world=True,
     ),
     "kinect2": DriverKind(
         Kinect2CameraConfig,
-        "drivers.kinect2.camera:Kinect2Camera",
+        "robotapp.drivers.kinect2.camera:Kinect2Camera",
         "Kinect v2 through libfreenect2 (pylibfreenect2, the extra `kinect`; docs/hardware.md)",
         check=kinect2_missing,
     ),
@@ -74,34 +74,36 @@ CAMERAS: dict[str, DriverKind] = {
 BASES: dict[str, DriverKind] = {
     "kinematic": DriverKind(
         KinematicBaseConfig,
-        "drivers.sim.kinematic_base:KinematicBase",
+        "robotapp.drivers.sim.kinematic_base:KinematicBase",
         "simulated holonomic base with velocity and acceleration limits and odometry",
     ),
     "sim": DriverKind(
         SimWorldBaseConfig,
-        "drivers.sim.world:SimWorldBase",
+        "robotapp.drivers.sim.world:SimWorldBase",
         "the robot of the closed-loop simulated world (moves the sim camera's view)",
         world=True,
     ),
     "robotino_rest": DriverKind(
         RobotinoRestConfig,
-        "drivers.robotino.rest:RobotinoRestBase",
+        "robotapp.drivers.robotino.rest:RobotinoRestBase",
         "Festo Robotino 3/4 over its REST API (HTTP; robot software V4 and later)",
     ),
     "robotino_serial": DriverKind(
         RobotinoSerialConfig,
-        "drivers.robotino.serial_base:RobotinoSerialBase",
+        "robotapp.drivers.robotino.serial_base:RobotinoSerialBase",
         "Festo Robotino 3/4 (or 2) through its I/O board's serial port (controld3 stopped)",
     ),
 }
 
 SPEAKERS: dict[str, DriverKind] = {
     "log": DriverKind(
-        LogSpeakerConfig, "drivers.speech.log_speaker:LogSpeaker", "logs and records utterances"
+        LogSpeakerConfig,
+        "robotapp.drivers.speech.log_speaker:LogSpeaker",
+        "logs and records utterances",
     ),
     "pyttsx3": DriverKind(
         Pyttsx3SpeakerConfig,
-        "drivers.speech.pyttsx3_speaker:Pyttsx3Speaker",
+        "robotapp.drivers.speech.pyttsx3_speaker:Pyttsx3Speaker",
         "speaks through pyttsx3 and espeak-ng in a worker thread",
     ),
 }
@@ -150,7 +152,7 @@ def make_camera_and_base(
 
 def make_sim_world(camera_config: Any, base_config: Any, clock: Clock) -> tuple[Any, Any]:
     """The camera and the base of one closed-loop simulated world (kinds "sim")."""
-    from drivers.sim.world import SimWorld
+    from robotapp.drivers.sim.world import SimWorld
 
     world = SimWorld.from_file(camera_config.scenario, base_config, clock)
     return world.camera, world.base

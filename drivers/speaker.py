@@ -2,7 +2,7 @@
 
 Contract: ``await say(text)`` returns once the utterance has been spoken (or
 written, or logged) or has failed; it never blocks the event loop, and a failing
-or hanging engine raises :class:`~drivers.errors.DriverError` or
+or hanging engine raises :class:`~robotapp.drivers.errors.DriverError` or
 ``TimeoutError`` after its configured timeout instead of stalling the caller.
 ``await close()`` releases the engine.
 """

@@ -7,7 +7,7 @@ line when the write returns. Each line is one object with exactly these keys::
 
     {"t": 12.345678, "vx": 0.2, "vy": 0.0, "omega": 0.1, "source": "command", "ok": true}
 
-- ``t``: the base's clock (``drivers.clock``) when the command was given or posted,
+- ``t``: the base's clock (``robotapp.drivers.clock``) when the command was given or posted,
   in seconds, rounded to the microsecond;
 - ``vx``, ``vy``, ``omega``: the command, m/s, m/s, rad/s in the body frame (floats; a
   non-finite command, which a driver refuses, is written as Python's json writes it:
@@ -33,10 +33,10 @@ import logging
 from pathlib import Path
 from typing import IO
 
-from drivers.errors import DriverError
 from robotapp.common.types import Velocity
+from robotapp.drivers.errors import DriverError
 
-log = logging.getLogger("drivers.velocity_trace")
+log = logging.getLogger("robotapp.drivers.velocity_trace")
 
 #: The ``source`` values a line may carry (module docstring).
 SOURCES = ("command", "close", "resend", "hold", "connect")

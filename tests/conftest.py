@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.playback.recording import RecordingWriter
 from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+from robotapp.drivers.playback.recording import RecordingWriter
 
 ROOT = Path(__file__).resolve().parents[1]
 

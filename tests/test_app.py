@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.camera import DepthCamera
-from drivers.clock import MonotonicClock
-from drivers.errors import DriverError
-from drivers.sim.config import KinematicBaseConfig
-from drivers.sim.kinematic_base import KinematicBase
-from drivers.speech.config import LogSpeakerConfig
-from drivers.speech.log_speaker import LogSpeaker
 from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Velocity
+from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.clock import MonotonicClock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.sim.config import KinematicBaseConfig
+from robotapp.drivers.sim.kinematic_base import KinematicBase
+from robotapp.drivers.speech.config import LogSpeakerConfig
+from robotapp.drivers.speech.log_speaker import LogSpeaker
 from robotapp.perception.types import PeopleEstimate
 from robotapp.runtime.app import App
 from robotapp.runtime.config import load_config

@@ -13,9 +13,9 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from behaviors.behavior import Decision
-from drivers.robotino.fake_rest_server import FakeRobotino
+from robotapp.behaviors.behavior import Decision
 from robotapp.common.types import DepthFrame, Velocity
+from robotapp.drivers.robotino.fake_rest_server import FakeRobotino
 from robotapp.perception.types import PeopleEstimate
 from robotapp.runtime.app import App
 from robotapp.runtime.config import load_config

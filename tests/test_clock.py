@@ -6,7 +6,7 @@ import asyncio
 import threading
 import time
 
-from drivers.clock import VirtualClock
+from robotapp.drivers.clock import VirtualClock
 
 
 async def test_sleepers_wake_in_virtual_time_order_faster_than_real_time() -> None:

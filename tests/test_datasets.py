@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.playback.recording import RecordingWriter
 from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+from robotapp.drivers.playback.recording import RecordingWriter
 from robotapp.tools.datasets.annotations import (
     Annotation,
     DatasetError,

@@ -11,12 +11,12 @@ from typing import ClassVar
 
 import pytest
 
-from drivers import factory
-from drivers.base import MobileBase
-from drivers.camera import DepthCamera
-from drivers.errors import DriverError
 from robotapp import cli
 from robotapp.common.types import BaseState, DepthFrame, Pose2D, Velocity
+from robotapp.drivers import factory
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.errors import DriverError
 from robotapp.runtime import config as config_module
 from robotapp.runtime.doctor import check_base, check_camera
 

@@ -9,10 +9,10 @@ import math
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.errors import DriverError
-from drivers.sim.config import KinematicBaseConfig
-from drivers.sim.kinematic_base import KinematicBase
 from robotapp.common.types import BaseState, Pose2D, Velocity
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.sim.config import KinematicBaseConfig
+from robotapp.drivers.sim.kinematic_base import KinematicBase
 from robotapp.runtime.governor import MotionConfig, MotionGovernor, limit
 from tests.helpers import ManualClock
 
@@ -160,7 +160,7 @@ async def test_shutdown_sends_zero_last():
 
 
 async def test_commands_keep_flowing_at_the_rate_on_the_real_clock():
-    from drivers.clock import MonotonicClock
+    from robotapp.drivers.clock import MonotonicClock
 
     clock = MonotonicClock()
     base = KinematicBase(KinematicBaseConfig(), clock)

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from behaviors.behavior import Decision
-from behaviors.guidance import GuidanceBehavior, GuidanceConfig
-from behaviors.navigation import NavigationConfig, Navigator
-from behaviors.registry import BEHAVIORS
+from robotapp.behaviors.behavior import Decision
+from robotapp.behaviors.guidance import GuidanceBehavior, GuidanceConfig
+from robotapp.behaviors.navigation import NavigationConfig, Navigator
+from robotapp.behaviors.registry import BEHAVIORS
 from robotapp.common.classes import CLASSES
 from robotapp.common.geometry import relative_to
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
@@ -628,7 +628,7 @@ def test_registered_as_kind_guidance_with_its_options(tmp_path: Path) -> None:
 
 
 async def test_every_kind_builds_an_async_behavior() -> None:
-    from behaviors.behavior import Behavior
+    from robotapp.behaviors.behavior import Behavior
 
     for kind, entry in BEHAVIORS.items():
         behavior = entry.build(entry.config(), NavigationConfig())
@@ -656,7 +656,7 @@ def test_now_is_the_only_time_source() -> None:
 
 
 async def test_a_whole_guidance_with_the_real_navigator() -> None:
-    from behaviors import navigation
+    from robotapp.behaviors import navigation
 
     nav = navigation.Navigator(navigation.NavigationConfig())
     run = Run(nav=nav)  # type: ignore[arg-type]

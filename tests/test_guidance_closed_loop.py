@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from behaviors.guidance import GuidanceConfig
+from robotapp.behaviors.guidance import GuidanceConfig
 from tests.helpers import ROOT, run_robotapp
 
 SCENARIOS = ROOT / "config" / "scenarios" / "guidance"

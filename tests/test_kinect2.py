@@ -17,13 +17,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from drivers.clock import MonotonicClock
-from drivers.errors import DriverError, DriverUnavailable
-from drivers.kinect2 import registration as reg
-from drivers.kinect2.camera import Kinect2Camera
-from drivers.kinect2.config import Kinect2CameraConfig
 from robotapp import cli
 from robotapp.common.types import DepthFrame, Intrinsics, Pose2D, depth_problem
+from robotapp.drivers.clock import MonotonicClock
+from robotapp.drivers.errors import DriverError, DriverUnavailable
+from robotapp.drivers.kinect2 import registration as reg
+from robotapp.drivers.kinect2.camera import Kinect2Camera
+from robotapp.drivers.kinect2.config import Kinect2CameraConfig
 from robotapp.runtime.config import ConfigError, load_config
 
 # A Kinect v2's parameters as the device reports them (native, mirrored image).
@@ -237,7 +237,7 @@ class FakeFrame:
 
 
 def make_backend(hub: Hub, pipelines: tuple[str, ...] = ("CpuPacketPipeline",)) -> Any:
-    """A module-like object with the pylibfreenect2 names drivers.kinect2.device uses."""
+    """A module-like object with the pylibfreenect2 names robotapp.drivers.kinect2.device uses."""
 
     class FrameType:
         Color, Ir, Depth = 1, 2, 4
@@ -361,7 +361,7 @@ async def take(camera: Kinect2Camera, n: int, timeout: float = 2.0) -> list[Dept
 async def test_frames_come_through_with_qhd_intrinsics_and_the_mount(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
-    caplog.set_level(logging.INFO, logger="drivers.kinect2")
+    caplog.set_level(logging.INFO, logger="robotapp.drivers.kinect2")
     hub = Hub()
     camera = Kinect2Camera(fast_config(), MonotonicClock(), backend=make_backend(hub))
     camera.odom_source = lambda: Pose2D(1.0, 2.0, 0.5)
@@ -387,7 +387,7 @@ async def test_frames_come_through_with_qhd_intrinsics_and_the_mount(
 async def test_a_device_that_stops_delivering_is_reopened_with_backoff(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
-    caplog.set_level(logging.DEBUG, logger="drivers.kinect2")
+    caplog.set_level(logging.DEBUG, logger="robotapp.drivers.kinect2")
     hub = Hub()
     cfg = fast_config()
     camera = Kinect2Camera(cfg, MonotonicClock(), backend=make_backend(hub))

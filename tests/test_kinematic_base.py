@@ -9,8 +9,8 @@ from pathlib import Path
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.sim.config import KinematicBaseConfig
-from drivers.sim.kinematic_base import KinematicBase
+from robotapp.drivers.sim.config import KinematicBaseConfig
+from robotapp.drivers.sim.kinematic_base import KinematicBase
 from tests.helpers import ManualClock as Clock
 
 

@@ -20,8 +20,12 @@ ROOMS = {
     "tools": "robotapp/tools",
     "cli": "robotapp/cli",
 }
-#: the modules of each room, as imported
-MODULES = {room: folder.replace("/", ".") for room, folder in ROOMS.items()}
+#: the modules of each room, as imported (drivers/ and behaviors/ install as robotapp.drivers
+#: and robotapp.behaviors: setup.py)
+MODULES = {
+    room: folder.replace("/", ".") if folder.startswith("robotapp") else f"robotapp.{folder}"
+    for room, folder in ROOMS.items()
+}
 
 
 def imports_of(folder: str) -> dict[str, set[str]]:
@@ -58,18 +62,23 @@ def project_imports_outside(folder: str, allowed: tuple[str, ...]) -> list[str]:
     return offenders(folder, ("robotapp", "drivers", "behaviors"), allowed)
 
 
+def test_no_module_imports_drivers_or_behaviors_as_top_level_packages() -> None:
+    for folder in ("robotapp", "drivers", "behaviors", "tests"):
+        assert offenders(folder, ("drivers", "behaviors")) == [], folder
+
+
 def test_the_shared_vocabulary_imports_nothing_of_the_project() -> None:
     assert project_imports_outside("robotapp/common", (MODULES["common"],)) == []
 
 
 def test_drivers_import_only_the_vocabulary_and_the_sim_drivers_the_world() -> None:
-    found = project_imports_outside("drivers", ("drivers", MODULES["common"]))
+    found = project_imports_outside("drivers", (MODULES["drivers"], MODULES["common"]))
     # the sim drivers (camera and base of the simulated world) sit on the world
     assert [f for f in found if not f.startswith("drivers/sim/") or "robotapp.world" not in f] == []
 
 
 def test_the_world_uses_only_the_vocabulary_and_the_recording_format() -> None:
-    allowed = (MODULES["world"], MODULES["common"], "drivers.playback.recording")
+    allowed = (MODULES["world"], MODULES["common"], "robotapp.drivers.playback.recording")
     assert project_imports_outside("robotapp/world", allowed) == []
 
 
@@ -87,7 +96,7 @@ def test_perception_has_no_asyncio_files_sockets_clocks_drivers_or_tools() -> No
 
 
 def test_behaviors_see_estimates_and_the_vocabulary_never_drivers_or_the_runtime() -> None:
-    allowed = ("behaviors", MODULES["common"], "robotapp.perception.types")
+    allowed = (MODULES["behaviors"], MODULES["common"], "robotapp.perception.types")
     assert project_imports_outside("behaviors", allowed) == []
     assert offenders("behaviors", ("asyncio", "socket")) == []
 
@@ -95,7 +104,7 @@ def test_behaviors_see_estimates_and_the_vocabulary_never_drivers_or_the_runtime
 def test_the_operator_view_draws_and_serves_but_never_drives() -> None:
     """robotapp/view: called by the runtime; it reads behaviours' config and perception's
     types, but never the runtime, the tools or a driver (it sends nothing to the robot)."""
-    allowed = (MODULES["view"], MODULES["common"], MODULES["perception"], "behaviors")
+    allowed = (MODULES["view"], MODULES["common"], MODULES["perception"], MODULES["behaviors"])
     assert project_imports_outside("robotapp/view", allowed) == []
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from behaviors.navigation import HELD_MPS, NavigationConfig, Navigator, NavStep
+from robotapp.behaviors.navigation import HELD_MPS, NavigationConfig, Navigator, NavStep
 from robotapp.common.types import BaseState, Pose2D, Velocity
 from robotapp.runtime.config import ConfigError, config_from_dict
 from robotapp.runtime.governor import MotionConfig, limit

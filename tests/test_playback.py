@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.clock import MonotonicClock
-from drivers.errors import DriverError
-from drivers.playback import depth_png
-from drivers.playback import recording as rec
-from drivers.playback.camera import PlaybackCamera
-from drivers.playback.config import PlaybackCameraConfig
-from drivers.playback.recording import RecordingWriter
 from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D
+from robotapp.drivers.clock import MonotonicClock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.playback import depth_png
+from robotapp.drivers.playback import recording as rec
+from robotapp.drivers.playback.camera import PlaybackCamera
+from robotapp.drivers.playback.config import PlaybackCameraConfig
+from robotapp.drivers.playback.recording import RecordingWriter
 
 INTR = Intrinsics(width=64, height=48, fx=50.0, fy=50.0, cx=31.5, cy=23.5)
 MOUNT = CameraMount(z=0.9, pitch=0.1)
@@ -93,7 +93,7 @@ async def test_bad_frames_are_skipped_counted_and_logged(
     damaged_recording: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
     camera = _camera(damaged_recording, pace="fast")
-    caplog.set_level(logging.WARNING, logger="drivers.playback")
+    caplog.set_level(logging.WARNING, logger="robotapp.drivers.playback")
     async with camera:
         frames = await _collect(camera)
     good = [0, 1, 3, 4, 6, 8, 9]
@@ -112,7 +112,9 @@ async def test_bad_frames_are_skipped_counted_and_logged(
         ALL_ZERO: 1,
     }
     warnings = [
-        r for r in caplog.records if r.name == "drivers.playback" and r.levelname == "WARNING"
+        r
+        for r in caplog.records
+        if r.name == "robotapp.drivers.playback" and r.levelname == "WARNING"
     ]
     assert len(warnings) == 3
     for record, name in zip(warnings, ["000002.png", "000005.png", "000007.png"], strict=True):

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drivers.clock import MonotonicClock
 from robotapp.common.types import CameraMount, DepthFrame, Intrinsics
+from robotapp.drivers.clock import MonotonicClock
 from robotapp.perception.passthrough import PassThroughPipeline
 from robotapp.runtime.systemd import Notifier
 from robotapp.runtime.worker import LatestMailbox, PerceptionWorker
@@ -99,11 +99,11 @@ def test_notifier_abstract_socket_and_no_op_outside_systemd() -> None:
 def test_factory_names_unknown_kinds_and_missing_dependencies() -> None:
     import pytest
 
-    from drivers import factory
-    from drivers.errors import DriverUnavailable
+    from robotapp.drivers import factory
+    from robotapp.drivers.errors import DriverUnavailable
 
     with pytest.raises(DriverUnavailable, match=r"unknown camera kind 'kinect9'.*playback"):
         factory.make_camera("kinect9", None, MonotonicClock())
-    missing = factory.DriverKind(object, "drivers.no_such_driver:Thing", "test")
+    missing = factory.DriverKind(object, "robotapp.drivers.no_such_driver:Thing", "test")
     with pytest.raises(DriverUnavailable, match=r"no_such_driver.*make setup"):
         missing.load()

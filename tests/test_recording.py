@@ -12,10 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from drivers.playback import depth_png
-from drivers.playback import recording as rec
-from drivers.playback.recording import RecordingError, RecordingReader, RecordingWriter
 from robotapp.common.types import CameraMount, Intrinsics, Pose2D, depth_problem
+from robotapp.drivers.playback import depth_png
+from robotapp.drivers.playback import recording as rec
+from robotapp.drivers.playback.recording import RecordingError, RecordingReader, RecordingWriter
 from robotapp.world import sample
 
 SMALL = Intrinsics(width=8, height=6, fx=6.0, fy=6.0, cx=3.5, cy=2.5)

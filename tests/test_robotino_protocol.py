@@ -10,7 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.robotino.kinematics import (
+from robotapp.common.types import Pose2D, Velocity
+from robotapp.drivers.robotino.kinematics import (
     ROBOTINO2,
     ROBOTINO3,
     Odometry,
@@ -18,7 +19,7 @@ from drivers.robotino.kinematics import (
     integrate,
     motor_speeds,
 )
-from drivers.robotino.serial_protocol import (
+from robotapp.drivers.robotino.serial_protocol import (
     FORBIDDEN_TAGS,
     ForbiddenTagError,
     FrameDecoder,
@@ -42,7 +43,6 @@ from drivers.robotino.serial_protocol import (
     set_emergency_bumper,
     set_motor_speed,
 )
-from robotapp.common.types import Pose2D, Velocity
 
 # -- strategies ----------------------------------------------------------------------
 

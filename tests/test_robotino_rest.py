@@ -18,13 +18,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drivers import factory
-from drivers.clock import MonotonicClock
-from drivers.errors import DriverError
-from drivers.robotino.fake_rest_server import BUMPER, ODOMETRY, FakeRobotino, integrate
-from drivers.robotino.rest import RobotinoRestBase, parse_bumper, parse_odometry
-from drivers.robotino.rest_config import RobotinoRestConfig
 from robotapp.common.types import Velocity
+from robotapp.drivers import factory
+from robotapp.drivers.clock import MonotonicClock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.robotino.fake_rest_server import BUMPER, ODOMETRY, FakeRobotino, integrate
+from robotapp.drivers.robotino.rest import RobotinoRestBase, parse_bumper, parse_odometry
+from robotapp.drivers.robotino.rest_config import RobotinoRestConfig
 from robotapp.runtime.config import ConfigError, config_from_dict, load_config
 from robotapp.runtime.governor import MotionConfig, MotionGovernor
 from tests.conftest import write_small_recording
@@ -333,7 +333,7 @@ async def test_a_lasting_fault_is_logged_once_not_at_every_retry(
 ) -> None:
     base = make_base(robot)
     await base.open()
-    caplog.set_level(logging.INFO, logger="drivers.robotino.rest")
+    caplog.set_level(logging.INFO, logger="robotapp.drivers.robotino.rest")
     caplog.clear()  # the opening "link ok" (captured when an earlier test left INFO on)
     try:
         robot.fail()

@@ -18,20 +18,20 @@ from pathlib import Path
 import pytest
 import serial
 
-from drivers.clock import MonotonicClock
-from drivers.errors import DriverError
-from drivers.factory import BASES, make_base
-from drivers.robotino.fake_board import FakeBoard
-from drivers.robotino.kinematics import motor_speeds
-from drivers.robotino.serial_base import CLOSE_FRAMES, RobotinoSerialBase
-from drivers.robotino.serial_config import RobotinoSerialConfig
-from drivers.robotino.serial_protocol import (
+from robotapp import cli
+from robotapp.drivers.clock import MonotonicClock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.factory import BASES, make_base
+from robotapp.drivers.robotino.fake_board import FakeBoard
+from robotapp.drivers.robotino.kinematics import motor_speeds
+from robotapp.drivers.robotino.serial_base import CLOSE_FRAMES, RobotinoSerialBase
+from robotapp.drivers.robotino.serial_config import RobotinoSerialConfig
+from robotapp.drivers.robotino.serial_protocol import (
     FORBIDDEN_TAGS,
     TagId,
     encode_frame,
     set_motor_speed,
 )
-from robotapp import cli
 from tests.conftest import write_small_recording
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -335,7 +335,7 @@ async def test_garbage_bad_checksums_and_truncated_replies_do_not_break_it(
     board.inject("garbage", 3)
     board.say("warning", "battery low")
     driver = RobotinoSerialBase(fast_config(board.path, link_timeout_s=0.5), MonotonicClock())
-    with caplog.at_level(logging.INFO, logger="drivers.robotino.serial"):
+    with caplog.at_level(logging.INFO, logger="robotapp.drivers.robotino.serial"):
         await driver.open()
         try:
             start = time.monotonic()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from drivers.clock import VirtualClock
+from robotapp.drivers.clock import VirtualClock
 from robotapp.runtime.app import App
 from robotapp.runtime.config import ConfigError, load_config
 from robotapp.runtime.systemd import Notifier

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drivers.errors import DriverError
-from drivers.speech.config import LogSpeakerConfig, Pyttsx3SpeakerConfig
-from drivers.speech.log_speaker import LogSpeaker
-from drivers.speech.pyttsx3_speaker import Pyttsx3Speaker
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.speech.config import LogSpeakerConfig, Pyttsx3SpeakerConfig
+from robotapp.drivers.speech.log_speaker import LogSpeaker
+from robotapp.drivers.speech.pyttsx3_speaker import Pyttsx3Speaker
 
 
 class StepClock:
@@ -105,7 +105,7 @@ async def test_log_speaker_records_in_memory_and_jsonl(
 ) -> None:
     record = tmp_path / "out" / "speech.jsonl"
     speaker = LogSpeaker(LogSpeakerConfig(record=str(record)), StepClock())
-    with caplog.at_level(logging.INFO, logger="drivers.speech"):
+    with caplog.at_level(logging.INFO, logger="robotapp.drivers.speech"):
         await speaker.say("Hello, I will guide you.")
         await speaker.say("Please follow me — to the lift.")
     assert speaker.utterances == [
@@ -183,7 +183,7 @@ async def test_real_engine_failing_player_keeps_wav_and_warns_once(
     config = Pyttsx3SpeakerConfig(play=True, player="false", save_dir=str(tmp_path), timeout_s=30)
     speaker = Pyttsx3Speaker(config, StepClock())
     try:
-        with caplog.at_level(logging.DEBUG, logger="drivers.speech"):
+        with caplog.at_level(logging.DEBUG, logger="robotapp.drivers.speech"):
             await speaker.say("First prompt.")
             await speaker.say("Second prompt.")
     finally:

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from drivers.errors import DriverError
-from drivers.velocity_trace import VelocityTrace
 from robotapp.common.types import Velocity
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.velocity_trace import VelocityTrace
 
 
 def test_one_line_per_command_appended(tmp_path: Path) -> None:

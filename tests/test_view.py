@@ -12,10 +12,10 @@ import imageio  # the 'view' extra, installed by make setup: a missing one fails
 import numpy as np
 import pytest
 
-from drivers.playback.recording import RecordingReader
 from robotapp import cli
 from robotapp.common.classes import CLASSES
 from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D
+from robotapp.drivers.playback.recording import RecordingReader
 from robotapp.perception.detection.encoding import jet_encode
 from robotapp.perception.pipeline import ProposalPipelineConfig
 from robotapp.perception.types import PeopleEstimate, TrackedPerson

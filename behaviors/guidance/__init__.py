@@ -9,31 +9,31 @@ go on, and returns home for the next visitor.
 
 The modules:
 
-- :mod:`~behaviors.guidance.config`: :class:`GuidanceConfig`, the ``[guidance]`` options
+- :mod:`~robotapp.behaviors.guidance.config`: :class:`GuidanceConfig`, the ``[guidance]`` options
   (area, decision, goals and speeds, timing, blocked and fault, prompts, spoken texts);
-- :mod:`~behaviors.guidance.observation`: :class:`Observation`, what one estimate shows
+- :mod:`~robotapp.behaviors.guidance.observation`: :class:`Observation`, what one estimate shows
   (pose, distances, who is in the area, clearance, the base's staleness);
-- :mod:`~behaviors.guidance.machine`: :class:`GuidanceMachine`, the python-statemachine
+- :mod:`~robotapp.behaviors.guidance.machine`: :class:`GuidanceMachine`, the python-statemachine
   ``StateMachine`` (event ``tick``; guards are the rules, ``async`` entry actions) and
   its :meth:`~GuidanceMachine.advance`, one update;
-- :mod:`~behaviors.guidance.prompt`: :class:`StepInFrontPrompt`, the prompt's timers;
-- :mod:`~behaviors.guidance.states`: groups of state names (waiting, driving);
-- :mod:`~behaviors.guidance.navigator`: :class:`NavigatorLike`, what it needs of a
-  navigator (:class:`behaviors.navigation.Navigator`);
-- :mod:`~behaviors.guidance.behavior`: :class:`GuidanceBehavior`, the
-  :class:`~behaviors.behavior.Behavior` the app awaits.
+- :mod:`~robotapp.behaviors.guidance.prompt`: :class:`StepInFrontPrompt`, the prompt's timers;
+- :mod:`~robotapp.behaviors.guidance.states`: groups of state names (waiting, driving);
+- :mod:`~robotapp.behaviors.guidance.navigator`: :class:`NavigatorLike`, what it needs of a
+  navigator (:class:`robotapp.behaviors.navigation.Navigator`);
+- :mod:`~robotapp.behaviors.guidance.behavior`: :class:`GuidanceBehavior`, the
+  :class:`~robotapp.behaviors.behavior.Behavior` the app awaits.
 
 The ``now`` argument of ``update`` is the only time source (the virtual clock in
 simulation). States, transitions, rules, options and events: docs/guidance.md.
 """
 
-from behaviors.guidance.behavior import GuidanceBehavior
-from behaviors.guidance.config import GOALS, GuidanceConfig
-from behaviors.guidance.machine import GuidanceMachine
-from behaviors.guidance.navigator import NavigatorLike, NavStepLike
-from behaviors.guidance.observation import Observation
-from behaviors.guidance.prompt import StepInFrontPrompt
-from behaviors.guidance.states import DRIVING_STATES, WAITING_STATES
+from robotapp.behaviors.guidance.behavior import GuidanceBehavior
+from robotapp.behaviors.guidance.config import GOALS, GuidanceConfig
+from robotapp.behaviors.guidance.machine import GuidanceMachine
+from robotapp.behaviors.guidance.navigator import NavigatorLike, NavStepLike
+from robotapp.behaviors.guidance.observation import Observation
+from robotapp.behaviors.guidance.prompt import StepInFrontPrompt
+from robotapp.behaviors.guidance.states import DRIVING_STATES, WAITING_STATES
 
 __all__ = [
     "DRIVING_STATES",

@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
-from behaviors.behavior import Behavior, Decision
-from behaviors.guidance.config import GuidanceConfig
-from behaviors.guidance.machine import GuidanceMachine
-from behaviors.guidance.navigator import NavigatorLike, default_navigator
-from behaviors.guidance.observation import Observation
+from robotapp.behaviors.behavior import Behavior, Decision
+from robotapp.behaviors.guidance.config import GuidanceConfig
+from robotapp.behaviors.guidance.machine import GuidanceMachine
+from robotapp.behaviors.guidance.navigator import NavigatorLike, default_navigator
+from robotapp.behaviors.guidance.observation import Observation
 from robotapp.common.types import BaseState
 from robotapp.perception.types import PeopleEstimate
 
 
 class GuidanceBehavior(Behavior):
-    """Runs :class:`~behaviors.guidance.machine.GuidanceMachine` on each estimate.
+    """Runs :class:`~robotapp.behaviors.guidance.machine.GuidanceMachine` on each estimate.
 
     ``navigator`` drives to the goals ("stairs", "elevator", "home"); without one, a
-    ``behaviors.navigation.Navigator`` with its default config is built on the first
+    ``robotapp.behaviors.navigation.Navigator`` with its default config is built on the first
     update (the machine too). A driver fault is the base's latest reading older than
     ``base_timeout_s``, or one reported with :meth:`set_fault` until it is cleared with
     ``set_fault(None)``.

@@ -4,7 +4,7 @@ A python-statemachine ``StateMachine`` whose only event is ``tick`` (one new per
 estimate); its guarded transitions are the rules, and its entry actions are ``async``
 callbacks, so it runs on the library's async engine. :meth:`GuidanceMachine.advance`
 is one update: it steps the navigator, ticks (several times before a decision), asks
-the step-in-front prompt and returns the :class:`~behaviors.behavior.Decision`.
+the step-in-front prompt and returns the :class:`~robotapp.behaviors.behavior.Decision`.
 The observation's ``now`` is the only time source.
 
 States, transitions, rules and events: docs/guidance.md.
@@ -17,12 +17,12 @@ from typing import Any
 
 from statemachine import State, StateMachine
 
-from behaviors.behavior import Decision
-from behaviors.guidance.config import GuidanceConfig
-from behaviors.guidance.navigator import NavigatorLike, NavStepLike
-from behaviors.guidance.observation import Observation
-from behaviors.guidance.prompt import StepInFrontPrompt
-from behaviors.guidance.states import DRIVING_STATES, SETTLING_STATES
+from robotapp.behaviors.behavior import Decision
+from robotapp.behaviors.guidance.config import GuidanceConfig
+from robotapp.behaviors.guidance.navigator import NavigatorLike, NavStepLike
+from robotapp.behaviors.guidance.observation import Observation
+from robotapp.behaviors.guidance.prompt import StepInFrontPrompt
+from robotapp.behaviors.guidance.states import DRIVING_STATES, SETTLING_STATES
 from robotapp.common.types import ZERO_VELOCITY, Velocity
 
 #: Ticks after the first one that one estimate may take, while the machine is in

@@ -1,6 +1,6 @@
 """What guidance needs of a navigator: :class:`NavigatorLike` and its :class:`NavStepLike`.
 
-:class:`behaviors.navigation.Navigator` is the one the app passes (built from
+:class:`robotapp.behaviors.navigation.Navigator` is the one the app passes (built from
 ``[navigation]``); the tests pass a fake. Goals are "stairs", "elevator" and "home".
 """
 
@@ -32,7 +32,8 @@ class NavigatorLike(Protocol):
 
 
 def default_navigator() -> NavigatorLike:
-    """A :class:`behaviors.navigation.Navigator` with the default ``[navigation]`` routes."""
-    from behaviors.navigation import NavigationConfig, Navigator
+    """A :class:`robotapp.behaviors.navigation.Navigator` with the default ``[navigation]``
+    routes."""
+    from robotapp.behaviors.navigation import NavigationConfig, Navigator
 
     return Navigator(NavigationConfig())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from behaviors.guidance.config import GuidanceConfig
+from robotapp.behaviors.guidance.config import GuidanceConfig
 from robotapp.common.geometry import relative_to
 from robotapp.common.types import ZERO_VELOCITY, BaseState
 from robotapp.perception.types import PeopleEstimate, TrackedPerson

@@ -1,7 +1,7 @@
 """The step-in-front prompt: :class:`StepInFrontPrompt`, a rule beside the state machine.
 
 It asks people to step into the area of interest while nobody has been decided (the
-machine is in one of :data:`~behaviors.guidance.states.WAITING_STATES`): when someone
+machine is in one of :data:`~robotapp.behaviors.guidance.states.WAITING_STATES`): when someone
 has been around for ``prompt_after_s``, or, in ``waiting``, when a track has been
 within ``near_m`` but outside the area for half as long; never more often than
 ``prompt_repeat_s``. Its timers run across the waiting states, whose transitions do not
@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import math
 
-from behaviors.guidance.config import GuidanceConfig
-from behaviors.guidance.observation import Observation
-from behaviors.guidance.states import WAITING_STATES
+from robotapp.behaviors.guidance.config import GuidanceConfig
+from robotapp.behaviors.guidance.observation import Observation
+from robotapp.behaviors.guidance.states import WAITING_STATES
 
 
 class StepInFrontPrompt:

@@ -1,4 +1,4 @@
-"""Groups of the guidance states (:class:`~behaviors.guidance.machine.GuidanceMachine`'s
+"""Groups of the guidance states (:class:`~robotapp.behaviors.guidance.machine.GuidanceMachine`'s
 state ids), for the rules and readers that ask "is the robot waiting / driving"."""
 
 from __future__ import annotations

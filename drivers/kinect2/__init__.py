@@ -1,12 +1,12 @@
 """The Kinect v2 depth camera through libfreenect2 (``[camera] kind = "kinect2"``).
 
-- :mod:`drivers.kinect2.config`: the options (:class:`Kinect2CameraConfig`).
-- :mod:`drivers.kinect2.registration`: pure numpy: libfreenect2's registered
+- :mod:`robotapp.drivers.kinect2.config`: the options (:class:`Kinect2CameraConfig`).
+- :mod:`robotapp.drivers.kinect2.registration`: pure numpy: libfreenect2's registered
   "bigdepth" (or the undistorted SD depth) to a :class:`~robotapp.common.types.DepthFrame`
   depth image in metres, and the matching intrinsics.
-- :mod:`drivers.kinect2.device`: one open device through pylibfreenect2 (packet
+- :mod:`robotapp.drivers.kinect2.device`: one open device through pylibfreenect2 (packet
   pipeline, frame listener, registration).
-- :mod:`drivers.kinect2.camera`: :class:`Kinect2Camera`, the device loop in its own
+- :mod:`robotapp.drivers.kinect2.camera`: :class:`Kinect2Camera`, the device loop in its own
   thread, the latest-frame handoff to asyncio, reconnects with backoff.
 
 pylibfreenect2 is an optional dependency (the extra ``kinect``) on top of a

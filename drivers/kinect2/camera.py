@@ -1,14 +1,14 @@
 """The Kinect v2 camera: libfreenect2 in a device thread, frames handed to asyncio.
 
-Contract, beyond :class:`~drivers.camera.DepthCamera`'s:
+Contract, beyond :class:`~robotapp.drivers.camera.DepthCamera`'s:
 
-- ``start()`` imports pylibfreenect2 (:class:`~drivers.errors.DriverUnavailable` with
+- ``start()`` imports pylibfreenect2 (:class:`~robotapp.drivers.errors.DriverUnavailable` with
   the install hint when it cannot) and starts the device thread, which opens the
-  device (:mod:`drivers.kinect2.device`). It returns once the device is open and
-  streaming; it raises :class:`~drivers.errors.DriverError` saying what to check when
+  device (:mod:`robotapp.drivers.kinect2.device`). It returns once the device is open and
+  streaming; it raises :class:`~robotapp.drivers.errors.DriverError` saying what to check when
   opening failed or took longer than ``open_timeout_s``.
 - The device thread reads each frame, turns it into metres
-  (:mod:`drivers.kinect2.registration`: qHD 960x540 or SD 512x424), checks it with
+  (:mod:`robotapp.drivers.kinect2.registration`: qHD 960x540 or SD 512x424), checks it with
   :func:`~robotapp.common.types.depth_problem` (a bad one is counted in ``stats`` by reason,
   logged, and dropped) and puts it in a one-frame handoff; the event loop is woken
   with ``call_soon_threadsafe``. A frame that ``frames()`` has not taken when the
@@ -34,7 +34,7 @@ Contract, beyond :class:`~drivers.camera.DepthCamera`'s:
   streams and closes the device), at most ``frame_timeout_s`` + 1 s; idempotent.
 
 The test seam: ``backend`` replaces the pylibfreenect2 module (an object with the
-names listed in :mod:`drivers.kinect2.device`); None, the default, imports the real
+names listed in :mod:`robotapp.drivers.kinect2.device`); None, the default, imports the real
 one at ``start()``. Without a Kinect v2 only that seam is exercised: the path through
 the real pylibfreenect2 and libfreenect2 is untested here.
 """
@@ -52,22 +52,22 @@ from typing import Any
 
 import numpy as np
 
-from drivers.camera import CameraStats, DepthCamera
-from drivers.clock import Clock
-from drivers.errors import DriverError, DriverUnavailable
-from drivers.kinect2 import INSTALL_HINT
-from drivers.kinect2.config import Kinect2CameraConfig
-from drivers.kinect2.device import Kinect2Device
-from drivers.kinect2.registration import (
+from robotapp.common.limited_log import LimitedLogger
+from robotapp.common.types import DepthFrame, Intrinsics, Pose2D, depth_problem
+from robotapp.drivers.camera import CameraStats, DepthCamera
+from robotapp.drivers.clock import Clock
+from robotapp.drivers.errors import DriverError, DriverUnavailable
+from robotapp.drivers.kinect2 import INSTALL_HINT
+from robotapp.drivers.kinect2.config import Kinect2CameraConfig
+from robotapp.drivers.kinect2.device import Kinect2Device
+from robotapp.drivers.kinect2.registration import (
     bigdepth_to_qhd,
     qhd_intrinsics,
     sd_intrinsics,
     undistorted_to_sd,
 )
-from robotapp.common.limited_log import LimitedLogger
-from robotapp.common.types import DepthFrame, Intrinsics, Pose2D, depth_problem
 
-log = logging.getLogger("drivers.kinect2")
+log = logging.getLogger("robotapp.drivers.kinect2")
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """One open Kinect v2 through pylibfreenect2: packet pipeline, frame listener, registration.
 
 Every call here blocks (USB, the depth decoder) and runs on the camera's device
-thread (:mod:`drivers.kinect2.camera`), never on the event loop's.
+thread (:mod:`robotapp.drivers.kinect2.camera`), never on the event loop's.
 
 ``backend`` is the pylibfreenect2 module, or in tests an object with the same
 names. The names used, and nothing else, are: ``Freenect2`` (``enumerateDevices``,
@@ -41,8 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from drivers.errors import DriverError
-from drivers.kinect2.registration import (
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.kinect2.registration import (
     BIGDEPTH_HEIGHT,
     BIGDEPTH_WIDTH,
     SD_HEIGHT,
@@ -50,7 +50,7 @@ from drivers.kinect2.registration import (
     CameraParams,
 )
 
-log = logging.getLogger("drivers.kinect2")
+log = logging.getLogger("robotapp.drivers.kinect2")
 
 #: pipeline name -> pylibfreenect2 class; "auto" tries them in this order
 PIPELINE_CLASSES: dict[str, str] = {

@@ -1,5 +1,5 @@
 """Playback of recordings in the project's own format (docs/recording-format.md)."""
 
-from drivers.playback.config import PlaybackCameraConfig
+from robotapp.drivers.playback.config import PlaybackCameraConfig
 
 __all__ = ["PlaybackCameraConfig"]

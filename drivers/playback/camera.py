@@ -1,14 +1,14 @@
 """The playback camera: replays a recording folder (docs/recording-format.md) as depth frames.
 
-Contract, beyond :class:`~drivers.camera.DepthCamera`'s:
+Contract, beyond :class:`~robotapp.drivers.camera.DepthCamera`'s:
 
 - ``start()`` opens and validates the recording; a missing or malformed one raises
-  :class:`~drivers.errors.DriverError` with the reader's message.
+  :class:`~robotapp.drivers.errors.DriverError` with the reader's message.
 - Each PNG is decoded in a worker thread (``asyncio.to_thread``), never on the
   event loop's thread.
 - A frame that cannot be used (missing, unreadable or wrongly sized PNG, or one
   that fails :func:`~robotapp.common.types.depth_problem`, e.g. all zero) is skipped: it is
-  counted in ``stats`` by reason and logged as a warning on ``drivers.playback``
+  counted in ``stats`` by reason and logged as a warning on ``robotapp.drivers.playback``
   naming the file (in later loops at debug level only), and playback goes on.
 - A frame's ``seq`` counts the frames this camera has emitted (from 0, across
   loops and restarts), ``stamp`` is ``clock.now()`` when it is emitted, and
@@ -34,14 +34,14 @@ from collections.abc import AsyncIterator
 
 import numpy as np
 
-from drivers.camera import DepthCamera
-from drivers.clock import Clock, sleep_unless
-from drivers.errors import DriverError
-from drivers.playback.config import PlaybackCameraConfig
-from drivers.playback.recording import FrameEntry, RecordingError, RecordingReader
 from robotapp.common.types import DepthFrame, depth_problem
+from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.clock import Clock, sleep_unless
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.playback.config import PlaybackCameraConfig
+from robotapp.drivers.playback.recording import FrameEntry, RecordingError, RecordingReader
 
-log = logging.getLogger("drivers.playback")
+log = logging.getLogger("robotapp.drivers.playback")
 
 PACES = ("recorded", "fast")
 

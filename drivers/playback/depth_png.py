@@ -3,7 +3,7 @@
 PNGs are decoded with open3d, but only after :func:`check_png` has verified the
 file's structure: open3d returns a partly decoded image, with nothing but a
 console warning, for a PNG that is cut short or corrupt inside its compressed
-data. Every problem raises :class:`~drivers.playback.errors.RecordingError`
+data. Every problem raises :class:`~robotapp.drivers.playback.errors.RecordingError`
 naming the file.
 """
 
@@ -17,14 +17,14 @@ from types import ModuleType
 
 import numpy as np
 
-from drivers.playback.errors import (
+from robotapp.common.types import Intrinsics
+from robotapp.drivers.playback.errors import (
     MISSING_FILE,
     UNREADABLE_PNG,
     WRONG_FORMAT,
     WRONG_SIZE,
     RecordingError,
 )
-from robotapp.common.types import Intrinsics
 
 DEPTH_SCALE_M = 0.001  # what the writer uses: one PNG unit is one millimetre
 MAX_DEPTH_UNITS = 65535

@@ -10,7 +10,7 @@ Layout (documented in full in ``docs/recording-format.md``)::
 :class:`RecordingWriter` writes one, :class:`RecordingReader` reads one. Every
 problem with a recording raises :class:`RecordingError`, which names the file
 (and line) and says what is wrong. Depth PNG encoding and checked decoding live
-in :mod:`drivers.playback.depth_png`.
+in :mod:`robotapp.drivers.playback.depth_png`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from drivers.playback.depth_png import (
+from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+from robotapp.drivers.playback.depth_png import (
     DEPTH_SCALE_M,
     MAX_DEPTH_UNITS,
     check_png,
@@ -35,7 +36,7 @@ from drivers.playback.depth_png import (
     read_depth_png,
     write_depth_png,
 )
-from drivers.playback.errors import (
+from robotapp.drivers.playback.errors import (
     MALFORMED,
     MISSING_FILE,
     UNREADABLE_PNG,
@@ -43,7 +44,6 @@ from drivers.playback.errors import (
     WRONG_SIZE,
     RecordingError,
 )
-from robotapp.common.types import CameraMount, Intrinsics, Pose2D
 
 __all__ = [
     "DEPTH_SCALE_M",
@@ -71,7 +71,7 @@ META_FILE = "recording.json"
 FRAMES_FILE = "frames.jsonl"
 DEPTH_DIR = "depth"
 
-_log = logging.getLogger("drivers.playback")
+_log = logging.getLogger("robotapp.drivers.playback")
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,7 +19,7 @@ slave device the driver opens with pyserial. The board:
   closes the pty (the port is lost);
 - records every tag it received (``received``) and every frame (``frames``).
 
-``python -m drivers.robotino.fake_board`` prints the pty path and serves until Ctrl-C.
+``python -m robotapp.drivers.robotino.fake_board`` prints the pty path and serves until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import tty
 from collections import Counter, deque
 from dataclasses import dataclass
 
-from drivers.robotino.serial_protocol import (
+from robotapp.drivers.robotino.serial_protocol import (
     FORBIDDEN_TAGS,
     REQUESTS,
     START,
@@ -350,7 +350,7 @@ def _unescaped_body(frame: bytes) -> bytes:
 def main(argv: list[str] | None = None) -> int:
     """Serve a fake board until Ctrl-C, printing its pty path and a status line a second."""
     parser = argparse.ArgumentParser(
-        prog="python -m drivers.robotino.fake_board",
+        prog="python -m robotapp.drivers.robotino.fake_board",
         description="A fake Robotino I/O board on a pseudo-terminal, for trying the "
         "robotino_serial base without a robot.",
     )

@@ -29,7 +29,7 @@ optionally only on one path: :meth:`~FakeRobotino.fail` (an HTTP error status, 5
 :meth:`~FakeRobotino.start` (again) serve on the same port; between them connections
 are refused.
 
-Run ``python -m drivers.robotino.fake_rest_server --port 8080`` to try the driver
+Run ``python -m robotapp.drivers.robotino.fake_rest_server --port 8080`` to try the driver
 without a robot (docs/hardware.md).
 """
 
@@ -49,7 +49,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
-log = logging.getLogger("drivers.robotino.fake_rest_server")
+log = logging.getLogger("robotapp.drivers.robotino.fake_rest_server")
 
 #: A default malformed answer per path (a wrong type where a number or bool belongs).
 DEFAULT_MALFORMED: dict[str, bytes] = {
@@ -415,7 +415,7 @@ class FakeRobotino:
 def main(argv: list[str] | None = None) -> int:
     """Serve until Ctrl-C or SIGTERM, printing the URL and each watchdog stop."""
     parser = argparse.ArgumentParser(
-        prog="python -m drivers.robotino.fake_rest_server",
+        prog="python -m robotapp.drivers.robotino.fake_rest_server",
         description="A fake Robotino REST server (odometry, bumper, omnidrive) for dry runs.",
     )
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on")

@@ -22,7 +22,7 @@ and the worker reconnects after ``retry_initial_s``, doubling up to ``retry_max_
 A reconnection posts zero and reads odometry and bumper; then the link is ok again.
 While the link is down:
 
-- :meth:`state` raises :class:`~drivers.errors.DriverError`, so the motion governor
+- :meth:`state` raises :class:`~robotapp.drivers.errors.DriverError`, so the motion governor
   stops, backs off and reports ``driver_error`` (the guidance's fault state) until the
   link is back and it has sent zeros for its ``recover_s``;
 - :meth:`set_velocity` with a non-zero command raises DriverError; zero (and
@@ -30,7 +30,7 @@ While the link is down:
 
 :attr:`status_text` is "ok" or "reconnecting: <reason>" (for the app's STATUS= line);
 each change of the link's state is logged once. ``trace`` receives one line per posted
-command (:mod:`drivers.velocity_trace`), ``source`` one of "command", "resend", "hold",
+command (:mod:`robotapp.drivers.velocity_trace`), ``source`` one of "command", "resend", "hold",
 "connect", "close" and ``ok`` whether the robot accepted it; the worker thread writes it.
 """
 
@@ -47,14 +47,14 @@ import time
 from typing import Any
 from urllib.parse import quote, urlsplit
 
-from drivers.base import MobileBase
-from drivers.clock import Clock
-from drivers.errors import DriverError
-from drivers.robotino.rest_config import RobotinoRestConfig
-from drivers.velocity_trace import VelocityTrace
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.clock import Clock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.robotino.rest_config import RobotinoRestConfig
+from robotapp.drivers.velocity_trace import VelocityTrace
 
-log = logging.getLogger("drivers.robotino.rest")
+log = logging.getLogger("robotapp.drivers.robotino.rest")
 
 ODOMETRY_PATH = "/data/odometry"
 BUMPER_PATH = "/data/bumper"

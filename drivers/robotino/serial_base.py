@@ -5,20 +5,20 @@ All serial I/O runs in one thread of its own (never on the event loop). At
 must answer GET_HW_VERSION + GET_SW_VERSION (else DriverError naming the port); then
 SET_EMERGENCY_BUMPER when configured. Then, every ``poll_period_s``, the thread sends
 one frame: SET_MOTOR_SPEED for motors 0-2 (the latest commanded velocity through the
-kinematics, see :mod:`drivers.robotino.kinematics`; zero once ``hold_s`` passed without
+kinematics, see :mod:`robotapp.drivers.robotino.kinematics`; zero once ``hold_s`` passed without
 a new set_velocity, and on bumper contact) plus GET_ALL_MOTOR_READINGS and GET_BUMPER,
 and reads one reply for at most ``reply_timeout_s``. Odometry integrates the measured
 motor speeds; the board's INFO / WARNING / ERROR texts are logged.
 
 Faults: no valid reply for ``link_timeout_s``, or a lost port, takes the link down:
 the motors count as stopped (measured velocity zero, the command forgotten) and
-``state()`` and ``set_velocity()`` raise :class:`~drivers.errors.DriverError`, which
+``state()`` and ``set_velocity()`` raise :class:`~robotapp.drivers.errors.DriverError`, which
 makes the motion governor stop and back off. A lost port is reopened (with a new
 handshake) with backoff up to ``reconnect_max_s``; the link is up again at the first
 valid reply. ``close()`` sends zero speeds (a few frames), then the thread ends.
 ``status_text`` says the link state in one line.
 
-``trace`` (:mod:`drivers.velocity_trace`) receives one line per ``set_velocity`` and
+``trace`` (:mod:`robotapp.drivers.velocity_trace`) receives one line per ``set_velocity`` and
 ``stop`` (``ok`` false for a command refused: link down or not finite) and the zero of
 ``close()`` (source "close"); the I/O thread writes them after each frame, never the
 event loop.
@@ -41,12 +41,14 @@ from dataclasses import dataclass
 
 import serial
 
-from drivers.base import MobileBase
-from drivers.clock import Clock
-from drivers.errors import DriverError
-from drivers.robotino.kinematics import GEOMETRIES, Odometry, body_velocity, motor_speeds
-from drivers.robotino.serial_config import RobotinoSerialConfig
-from drivers.robotino.serial_protocol import (
+from robotapp.common.limited_log import LimitedLogger
+from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.clock import Clock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.robotino.kinematics import GEOMETRIES, Odometry, body_velocity, motor_speeds
+from robotapp.drivers.robotino.serial_config import RobotinoSerialConfig
+from robotapp.drivers.robotino.serial_protocol import (
     FrameDecoder,
     PowerReadings,
     Reply,
@@ -57,11 +59,9 @@ from drivers.robotino.serial_protocol import (
     set_emergency_bumper,
     set_motor_speed,
 )
-from drivers.velocity_trace import VelocityTrace
-from robotapp.common.limited_log import LimitedLogger
-from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
+from robotapp.drivers.velocity_trace import VelocityTrace
 
-log = logging.getLogger("drivers.robotino.serial")
+log = logging.getLogger("robotapp.drivers.robotino.serial")
 
 HANDSHAKE_TRIES = 3
 CLOSE_FRAMES = 3  # zero-speed frames sent at close

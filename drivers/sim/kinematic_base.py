@@ -9,18 +9,18 @@ yaw <- yaw + omega dt, (x, y) <- (x, y) + R(yaw) (vx, vy) dt.
 Like a real Robotino, the base stops (u = 0) when no command arrived for
 ``command_timeout_s``. ``press_bumper()`` simulates contact; the bumper then
 reads true and the base stops until ``release_bumper()``. ``trace`` receives one line
-per command (:mod:`drivers.velocity_trace`; the zero of ``close()`` has source "close").
+per command (:mod:`robotapp.drivers.velocity_trace`; the zero of ``close()`` has source "close").
 """
 
 from __future__ import annotations
 
 import math
 
-from drivers.base import MobileBase
-from drivers.clock import Clock
-from drivers.sim.config import BaseLimitsConfig
-from drivers.velocity_trace import VelocityTrace
 from robotapp.common.types import BaseState, Pose2D, Velocity
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.clock import Clock
+from robotapp.drivers.sim.config import BaseLimitsConfig
+from robotapp.drivers.velocity_trace import VelocityTrace
 
 _MAX_STEP_S = 0.01
 

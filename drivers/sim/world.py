@@ -2,12 +2,12 @@
 
 :class:`SimWorld` owns the scenario's people (:class:`~robotapp.world.motion.PeopleMotion`),
 the renderer and the robot. Its :class:`SimWorldBase` is the app's mobile base (a
-:class:`~drivers.sim.kinematic_base.KinematicBase` starting at the scenario's
+:class:`~robotapp.drivers.sim.kinematic_base.KinematicBase` starting at the scenario's
 ``[robot] start``, so odometry = world pose), and its :class:`SimCamera` renders
 frame k at scenario time k / fps from where that base is at that instant: the
 app's own velocity commands move the view, and ``follow_robot`` people follow
 the robot. Everything runs on the app's clock; with a
-:class:`~drivers.clock.VirtualClock` a run is as fast as rendering allows and
+:class:`~robotapp.drivers.clock.VirtualClock` a run is as fast as rendering allows and
 repeats exactly. The scenario's own ``[robot] path`` (an open-loop drive for
 ``robotapp synth``) is ignored here: the app drives.
 
@@ -22,12 +22,12 @@ from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from drivers.camera import DepthCamera
-from drivers.clock import Clock, sleep_unless
-from drivers.errors import DriverError
-from drivers.sim.config import BaseLimitsConfig
-from drivers.sim.kinematic_base import KinematicBase
 from robotapp.common.types import DepthFrame, Pose2D
+from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.clock import Clock, sleep_unless
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.sim.config import BaseLimitsConfig
+from robotapp.drivers.sim.kinematic_base import KinematicBase
 from robotapp.world.motion import PeopleMotion
 from robotapp.world.render import DepthRenderer
 from robotapp.world.scenario import load_scenario

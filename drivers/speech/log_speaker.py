@@ -1,7 +1,7 @@
 """The log speaker: logs every utterance and optionally records it as JSON lines.
 
 Used for dry runs, the simulator and tests: nothing is synthesised. Each
-``say(text)`` logs ``say: <text>`` at INFO on the ``drivers.speech`` logger,
+``say(text)`` logs ``say: <text>`` at INFO on the ``robotapp.drivers.speech`` logger,
 appends ``(clock.now(), text)`` to :attr:`LogSpeaker.utterances` and, when
 ``config.record`` is set, appends ``{"t": stamp, "text": text}`` as one JSON line
 to that file, flushed at once so a crash loses nothing. Writing one short line
@@ -15,12 +15,12 @@ import logging
 from pathlib import Path
 from typing import TextIO
 
-from drivers.clock import Clock
-from drivers.errors import DriverError
-from drivers.speaker import Speaker
-from drivers.speech.config import LogSpeakerConfig
+from robotapp.drivers.clock import Clock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.speaker import Speaker
+from robotapp.drivers.speech.config import LogSpeakerConfig
 
-log = logging.getLogger("drivers.speech")
+log = logging.getLogger("robotapp.drivers.speech")
 
 
 class LogSpeaker(Speaker):

@@ -1,6 +1,6 @@
 """The pyttsx3 speaker: espeak-ng synthesis in one worker thread, then a WAV player.
 
-Contract (see also :mod:`drivers.speaker`):
+Contract (see also :mod:`robotapp.drivers.speaker`):
 
 - One dedicated daemon thread owns the engine: it creates it, sets its rate,
   volume and voice once, and is the only thread that ever calls it, so
@@ -56,12 +56,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from drivers.clock import Clock
-from drivers.errors import DriverError, DriverUnavailable
-from drivers.speaker import Speaker
-from drivers.speech.config import Pyttsx3SpeakerConfig
+from robotapp.drivers.clock import Clock
+from robotapp.drivers.errors import DriverError, DriverUnavailable
+from robotapp.drivers.speaker import Speaker
+from robotapp.drivers.speech.config import Pyttsx3SpeakerConfig
 
-log = logging.getLogger("drivers.speech")
+log = logging.getLogger("robotapp.drivers.speech")
 
 ENGINE_RETRY_S = 30.0
 """Engine creation that failed is tried again at most this often."""

@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         from robotapp.tools.replay import replay
     except ImportError as exc:  # the extra 'view' (MissingExtraError says what to install)
         return fail(str(exc))
-    from behaviors.guidance import GuidanceConfig
+    from robotapp.behaviors.guidance import GuidanceConfig
     from robotapp.perception.pipeline import ProposalPipelineConfig
     from robotapp.tools.progress import Progress
     from robotapp.view.errors import ViewError

@@ -12,7 +12,7 @@ robot's height (a lamp or a door frame above it is no obstacle). The clearance i
     c = min { x : p in C }    (None when C holds no point)
 
 the distance from the base's centre to the nearest point in the corridor: what the
-navigator slows and stops for (:mod:`behaviors.navigation`). One vectorised pass over
+navigator slows and stops for (:mod:`robotapp.behaviors.navigation`). One vectorised pass over
 the points; no state.
 
 :func:`optical_clearance` takes the depth frame's optical-frame points and the camera

@@ -25,13 +25,13 @@ import time
 from collections.abc import Awaitable, Coroutine
 from typing import Any
 
-from behaviors.behavior import Behavior
-from drivers.base import MobileBase
-from drivers.camera import DepthCamera
-from drivers.clock import Clock, VirtualClock
-from drivers.errors import DriverError
-from drivers.speaker import Speaker
+from robotapp.behaviors.behavior import Behavior
 from robotapp.common.types import DepthFrame, Pose2D
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.clock import Clock, VirtualClock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.speaker import Speaker
 from robotapp.perception.types import PeopleEstimate, PerceptionPipeline
 from robotapp.runtime import loops
 from robotapp.runtime.build import build_behavior, build_devices, build_pipeline, make_clock

@@ -11,13 +11,13 @@ import dataclasses
 import logging
 from typing import Any
 
-from behaviors.behavior import Behavior
-from behaviors.registry import BEHAVIORS
-from drivers import factory
-from drivers.base import MobileBase
-from drivers.camera import DepthCamera
-from drivers.clock import Clock, MonotonicClock, VirtualClock
-from drivers.speaker import Speaker
+from robotapp.behaviors.behavior import Behavior
+from robotapp.behaviors.registry import BEHAVIORS
+from robotapp.drivers import factory
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.clock import Clock, MonotonicClock, VirtualClock
+from robotapp.drivers.speaker import Speaker
 from robotapp.perception.registry import PIPELINES
 from robotapp.perception.types import PerceptionPipeline
 from robotapp.runtime.config import AppConfig
@@ -51,7 +51,7 @@ def build_devices(
 ) -> tuple[DepthCamera, MobileBase, Speaker]:
     """The camera, base and speaker of ``[camera]``, ``[base]`` and ``[speech]``; a part
     given is kept (tests and tools inject their own); the simulated world's camera and base
-    come together (:func:`drivers.factory.make_camera_and_base`)."""
+    come together (:func:`robotapp.drivers.factory.make_camera_and_base`)."""
     if camera is None and base is None:
         camera, base = factory.make_camera_and_base(
             config.camera.kind,

@@ -26,10 +26,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from behaviors.navigation import NavigationConfig
-from behaviors.registry import BEHAVIORS
-from drivers import factory
+from robotapp.behaviors.navigation import NavigationConfig
+from robotapp.behaviors.registry import BEHAVIORS
 from robotapp.common.options import option
+from robotapp.drivers import factory
 from robotapp.perception.registry import PIPELINES
 from robotapp.perception.tracking.tracker import TrackerConfig
 from robotapp.runtime.governor import MotionConfig

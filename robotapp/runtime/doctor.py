@@ -7,7 +7,7 @@ The checks, in this order, one function each, each giving a :class:`CheckResult`
    error is printed and the command exits 2 before any device is touched.
 2. :func:`check_camera`: the camera starts and gives one frame that passes
    :func:`~robotapp.common.types.depth_problem` within the timeout, then is stopped.
-3. :func:`check_base`: the base opens, answers :meth:`~drivers.base.MobileBase.state`
+3. :func:`check_base`: the base opens, answers :meth:`~robotapp.drivers.base.MobileBase.state`
    (odometry), is sent one zero-velocity command, and is closed (which sends zero
    again). Zero is the only velocity doctor ever sends: the robot does not move.
 4. :func:`check_speech`: the speaker says a short test phrase (``--quiet-speech``
@@ -18,7 +18,7 @@ The checks, in this order, one function each, each giving a :class:`CheckResult`
    input (a zero image, one ROI) and must give finite class scores that sum to 1.
 
 The simulated world (camera and base kind "sim") is built once, with both together
-(:func:`drivers.factory.make_sim_world`), and the camera and base checks use it.
+(:func:`robotapp.drivers.factory.make_sim_world`), and the camera and base checks use it.
 Doctor runs on the real monotonic clock, also when ``[service] clock`` is "virtual".
 
 Each result is printed as soon as it is known, one line each:
@@ -42,13 +42,13 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from drivers import factory
-from drivers.base import MobileBase
-from drivers.camera import DepthCamera
-from drivers.clock import Clock, MonotonicClock
-from drivers.errors import DriverError
-from drivers.speaker import Speaker
 from robotapp.common.types import depth_problem
+from robotapp.drivers import factory
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.clock import Clock, MonotonicClock
+from robotapp.drivers.errors import DriverError
+from robotapp.drivers.speaker import Speaker
 from robotapp.runtime.config import AppConfig, ConfigError, load_config
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2

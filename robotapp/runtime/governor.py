@@ -25,11 +25,11 @@ from collections.abc import Awaitable
 from dataclasses import dataclass
 from typing import TypeVar
 
-from drivers.base import MobileBase
-from drivers.clock import Clock
 from robotapp.common.limited_log import LimitedLogger
 from robotapp.common.options import option
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
+from robotapp.drivers.base import MobileBase
+from robotapp.drivers.clock import Clock
 from robotapp.runtime.events import EventLog
 
 T = TypeVar("T")

@@ -14,8 +14,8 @@ from __future__ import annotations
 import logging
 from typing import TYPE_CHECKING
 
-from drivers.errors import DriverError
 from robotapp.common.limited_log import LimitedLogger
+from robotapp.drivers.errors import DriverError
 
 if TYPE_CHECKING:
     from robotapp.runtime.app import App

@@ -11,8 +11,8 @@ import asyncio
 import logging
 from typing import Any
 
-from drivers.clock import Clock, VirtualClock
 from robotapp.common.types import DepthFrame
+from robotapp.drivers.clock import Clock, VirtualClock
 from robotapp.perception.types import PeopleEstimate
 from robotapp.runtime.config import AppConfig
 from robotapp.runtime.events import EventLog
@@ -39,7 +39,7 @@ class OperatorView:
         """Start the live view and/or the recorder; True when one of them runs."""
         if not self.wanted:
             return False
-        from behaviors.guidance import GuidanceConfig
+        from robotapp.behaviors.guidance import GuidanceConfig
         from robotapp.view.frame import ViewState
 
         view = self.config.view

@@ -29,9 +29,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Generic, TypeVar
 
-from drivers.clock import Clock, VirtualClock
 from robotapp.common.limited_log import LimitedLogger
 from robotapp.common.types import DepthFrame
+from robotapp.drivers.clock import Clock, VirtualClock
 from robotapp.perception.types import PeopleEstimate, PerceptionPipeline
 
 log = logging.getLogger("robotapp.perception")

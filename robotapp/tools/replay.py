@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from behaviors.guidance import GuidanceConfig
-from behaviors.navigation import NavigationConfig
+from robotapp.behaviors.guidance import GuidanceConfig
+from robotapp.behaviors.navigation import NavigationConfig
 from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
 from robotapp.perception.tracking.tracker import TrackerConfig
@@ -84,7 +84,7 @@ def open_frames(path: str | Path, cache: Path | None = None) -> FrameSource:
     """The frames of one recording, scenario (rendered into ``cache``, default the
     project's cache folder) or MobilityAids folder; a folder above recordings must hold
     exactly one. Raises :class:`ViewError` naming the path for anything unreadable."""
-    from drivers.playback.recording import RecordingReader
+    from robotapp.drivers.playback.recording import RecordingReader
     from robotapp.tools.evaluation.run import expand_input, open_source
     from robotapp.world.sample import default_cache_dir
 

@@ -53,8 +53,8 @@ from typing import Any
 
 import numpy as np
 
-from behaviors.guidance import GuidanceConfig
-from behaviors.navigation import NavigationConfig
+from robotapp.behaviors.guidance import GuidanceConfig
+from robotapp.behaviors.navigation import NavigationConfig
 from robotapp.common.classes import CLASSES
 from robotapp.perception.detection.encoding import JET_LUT, jet_encode
 from robotapp.perception.types import TrackedPerson

@@ -10,7 +10,7 @@ what the guidance last did.
 docs/guidance.md): ``state`` (guidance, ``to``) and ``behaviour`` (the app, ``state``)
 events set the state, ``say`` the last spoken line, ``decision`` the decision, which is
 dropped again when the guidance is back in a state where nobody is decided
-(:data:`behaviors.guidance.WAITING_STATES`). :meth:`ViewState.events_until` applies the
+(:data:`robotapp.behaviors.guidance.WAITING_STATES`). :meth:`ViewState.events_until` applies the
 events up to a time.
 
 Lining up a recorded events file with a recording's frames (:func:`frame_event_time`):
@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from behaviors.guidance import WAITING_STATES
+from robotapp.behaviors.guidance import WAITING_STATES
 from robotapp.common.types import DepthFrame
 from robotapp.perception.types import PeopleEstimate
 from robotapp.view.errors import ViewError

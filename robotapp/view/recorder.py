@@ -18,8 +18,8 @@ import queue
 import threading
 from pathlib import Path
 
-from behaviors.guidance import GuidanceConfig
-from behaviors.navigation import NavigationConfig
+from robotapp.behaviors.guidance import GuidanceConfig
+from robotapp.behaviors.navigation import NavigationConfig
 from robotapp.view.draw import ViewStyle, draw_view
 from robotapp.view.errors import ViewError
 from robotapp.view.frame import ViewFrame

@@ -37,9 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from drivers.playback.recording import META_FILE, RecordingWriter
 from robotapp.common.geometry import base_from_optical
 from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+from robotapp.drivers.playback.recording import META_FILE, RecordingWriter
 
 # Bump when the scene or the rendering changes: the cache folder is keyed by it.
 SAMPLE_VERSION = "v1"

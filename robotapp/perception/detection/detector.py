@@ -104,7 +104,7 @@ class DetectorConfig:
 class SegmentChoice(NamedTuple):
     """One kept detection of :func:`decide`: the ROI whose regressed box it is, the
     winning class, and how many proposals of its segment voted for it (1 for DSW). (Not
-    the behaviour's :class:`behaviors.behavior.Decision`.)"""
+    the behaviour's :class:`robotapp.behaviors.behavior.Decision`.)"""
 
     roi: int
     label: int

@@ -29,7 +29,6 @@ import numpy as np
 
 from robotapp import resources
 
-ROOT = resources.ROOT
 SUMMARY = re.compile(
     r"camera \w+[^:]*: (?P<frames>\d+) frames, (?P<dropped>\d+) dropped.*?"
     r"perception (?P<done>\d+) done, (?P<ms>[\d.]+) ms"
@@ -109,7 +108,7 @@ def run_once(scenario: Path, seconds: float, live: bool) -> dict[str, Any]:
         client = threading.Thread(target=_client, args=(port, stop, counts), daemon=True)
         if live:
             client.start()
-        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
+        done = subprocess.run(cmd, capture_output=True, text=True, check=False)
         stop.set()
         if live:
             client.join(5)
@@ -142,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m robotapp.tools.bench.view", description=__doc__
     )
     parser.add_argument(
-        "--scenario", default=str(ROOT / "config" / "scenarios" / "guidance" / "walker.toml")
+        "--scenario", default=str(resources.SCENARIO_DIR / "guidance" / "walker.toml")
     )
     parser.add_argument("--seconds", type=float, default=20.0, help="real time per run")
     parser.add_argument("--json", default=None, metavar="OUT")

@@ -66,9 +66,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from drivers.playback.depth_png import decode_depth, encode_depth_mm, read_depth_png
-from drivers.playback.errors import RecordingError
 from robotapp.common.types import Intrinsics, Pose2D
+from robotapp.drivers.playback.depth_png import decode_depth, encode_depth_mm, read_depth_png
+from robotapp.drivers.playback.errors import RecordingError
 from robotapp.perception.detection.colormap import jet_colormap
 from robotapp.tools.datasets.annotations import (
     Annotation,

@@ -53,9 +53,9 @@ from typing import Any
 
 import numpy as np
 
-from drivers.playback.recording import FRAMES_FILE, FrameEntry, RecordingReader
 from robotapp.common.classes import PERSON_CLASSES
 from robotapp.common.types import Pose2D
+from robotapp.drivers.playback.recording import FRAMES_FILE, FrameEntry, RecordingReader
 from robotapp.tools.datasets.annotations import Annotation, DatasetError, LabelledFrame
 from robotapp.world.spec import PersonTruth
 

@@ -22,8 +22,8 @@ from typing import Protocol
 
 import numpy as np
 
-from drivers.playback.recording import RecordingWriter
 from robotapp.common.types import Pose2D
+from robotapp.drivers.playback.recording import RecordingWriter
 from robotapp.tools.datasets.annotations import Annotation
 from robotapp.tools.datasets.mobilityaids import MobilityAidsWriter, frame_name
 from robotapp.tools.datasets.recording_dataset import truth_to_json
