@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 DEB_PACKAGES := libusb-1.0-0 espeak-ng alsa-utils sox systemd
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup system-deps demo test lint clean
+.PHONY: setup system-deps demo test lint dist clean
 
 setup: system-deps $(STAMP)
 
@@ -40,6 +40,14 @@ demo: setup
 	@echo "events: runs/demo-events.jsonl"
 	@echo "video:  runs/demo.mp4 (the operator view of this run)"
 
+# The product: a wheel with the shipped model, configurations, tracking parameters,
+# scenarios, systemd unit and udev rules as package data (setup.py). docs/deploy.md installs
+# it on the robot.
+dist: setup
+	rm -rf dist build
+	$(BIN)/python -m pip wheel -q --no-deps --no-build-isolation -w dist .
+	@ls dist/*.whl
+
 lint: setup
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
@@ -49,4 +57,4 @@ test: setup
 	$(BIN)/python -m pytest
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis dist build

@@ -12,26 +12,22 @@ configurations, tracking parameters and scenarios, the systemd unit and the udev
 (``robotapp.resources`` finds them). pyproject.toml holds everything else.
 """
 
-from setuptools import find_packages, setup
+from setuptools import find_namespace_packages, find_packages, setup
 
 #: import name -> the repository folder that holds it
 CODE = {"robotapp.drivers": "drivers", "robotapp.behaviors": "behaviors"}
 DATA = {"robotapp.configs": "config", "robotapp.models": "models"}
-PACKAGE_DATA = {
-    "robotapp.configs": [
-        "*.toml",
-        "robotapp.service",
-        "params/*.toml",
-        "scenarios/*.toml",
-        "scenarios/*/*.toml",
-        "udev/*.rules",
-    ],
-    "robotapp.models": ["detector.onnx", "README.md"],
-}
+#: what of the data folders ships (models/ keeps its training checkpoint out of the wheel)
+CONFIG_FILES = ["*.toml", "*.service", "*.rules"]
+MODEL_FILES = ["detector.onnx", "README.md"]
 
 packages = find_packages(include=["robotapp", "robotapp.*"])
 for name, folder in CODE.items():
     packages += [name, *(f"{name}.{sub}" for sub in find_packages(folder))]
-packages += list(DATA)
+config_packages = ["robotapp.configs"]
+config_packages += [f"robotapp.configs.{sub}" for sub in find_namespace_packages("config")]
+packages += [*config_packages, "robotapp.models"]
+package_data = {name: CONFIG_FILES for name in config_packages}
+package_data["robotapp.models"] = MODEL_FILES
 
-setup(packages=packages, package_dir={**CODE, **DATA}, package_data=PACKAGE_DATA)
+setup(packages=packages, package_dir={**CODE, **DATA}, package_data=package_data)

@@ -45,8 +45,8 @@ class DriverKind:
             module = importlib.import_module(module_name)
         except ImportError as exc:
             raise DriverUnavailable(
-                f"driver {self.target} cannot be imported: {exc}; install the project with "
-                "`make setup` (or `pip install -e .`)"
+                f"driver {self.target} cannot be imported: {exc}; reinstall robotapp "
+                "(`pip install robotapp`; in a checkout `make setup`)"
             ) from exc
         return getattr(module, class_name)
 

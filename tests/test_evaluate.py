@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from robotapp.perception.pipeline import ProposalPipeline, ProposalPipelineConfig
@@ -298,9 +299,13 @@ def test_detector_map_ranks_every_score_and_the_tracker_sees_the_operating_point
     assert len(ranked.hypotheses) > len(at_09.hypotheses)  # low scores kept for the AP
     assert min(h.score for h in ranked.hypotheses) < 0.9
     # the detections at the operating point are the same (filtering after NMS is exact);
-    # scores may differ in the last digits (open3d's RANSAC), so compare boxes and classes
-    key = [(h.frame, h.cls, tuple(round(v) for v in h.box)) for h in at_09.hypotheses]
-    assert [(h.frame, h.cls, tuple(round(v) for v in h.box)) for h in ranked.operating()] == key
+    # open3d's RANSAC is not repeatable to the last digit (its threads), so the ground plane,
+    # and with it a box, may move by a fraction of a pixel: frames and classes exactly,
+    # boxes within a pixel
+    kept = ranked.operating()
+    assert [(h.frame, h.cls) for h in kept] == [(h.frame, h.cls) for h in at_09.hypotheses]
+    for h, g in zip(kept, at_09.hypotheses, strict=True):
+        assert np.allclose(h.box, g.box, atol=1.0), (h.box, g.box)
     a, b = score(at_09, "m", True, {}), score(ranked, "m", True, {})
     assert b["detector"]["map_at_threshold"] == pytest.approx(a["detector"]["map"], abs=1e-6)
     assert b["detector"]["map"] >= b["detector"]["map_at_threshold"]

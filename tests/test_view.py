@@ -167,7 +167,7 @@ def test_a_missing_imageio_ffmpeg_says_what_to_install(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # its import now fails
-    with pytest.raises(MissingExtraError, match=r"imageio-ffmpeg.*pip install -e '\.\[view\]'"):
+    with pytest.raises(MissingExtraError, match=r"imageio-ffmpeg.*pip install 'robotapp\[view\]'"):
         VideoWriter(tmp_path / "x.mp4", 5.0)
     assert list(tmp_path.iterdir()) == []
 

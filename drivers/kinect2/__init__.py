@@ -22,8 +22,8 @@ import importlib.util
 #: What to do when pylibfreenect2 is missing (the configuration error and the driver say it).
 INSTALL_HINT = (
     "build and install libfreenect2, then install the optional extra `kinect` into the "
-    "virtualenv: LIBFREENECT2_INSTALL_PREFIX=$HOME/freenect2 .venv/bin/pip install -e "
-    "'.[kinect]' (docs/hardware.md, section \"Kinect v2\")"
+    "virtualenv: LIBFREENECT2_INSTALL_PREFIX=$HOME/freenect2 pip install "
+    "'robotapp[kinect]' (docs/hardware.md, section \"Kinect v2\")"
 )
 
 

@@ -1,7 +1,9 @@
 """The command line, ``robotapp COMMAND ...``; one module per command, named after it:
 
-- ``run``: the robot app, with the drivers of the configuration (robotapp/cli/run.py).
+- ``run``: the robot app, with the drivers of the configuration (robotapp/cli/run.py);
+  ``--config`` takes a file or a built-in configuration's name (``dry-run``, ``robot``).
 - ``check-config``: validate a configuration and print it resolved, documented.
+- ``config list`` / ``config show NAME``: the built-in configurations and scenarios.
 - ``doctor``: check each configured device once (camera, base, speech, model; no motion).
 - ``simulate``: the app closed loop in a scenario's simulated world, on virtual time.
 - ``synth``: render a scenario open loop into a recording (or the MobilityAids layout).
@@ -31,6 +33,7 @@ from robotapp import __version__
 from robotapp.cli import (
     bench,
     check_config,
+    config,
     dataset,
     doctor,
     estimate_params,
@@ -47,6 +50,7 @@ from robotapp.cli.common import EXIT_USAGE, Parser
 COMMANDS = (
     run,
     check_config,
+    config,
     doctor,
     simulate,
     synth,

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeAlias
@@ -59,12 +58,28 @@ def add_config_args(parser: argparse.ArgumentParser, positional: bool) -> None:
 
 
 def setup_logging(level: str) -> None:
-    """Log lines to stdout; no timestamps under systemd (journald adds its own)."""
-    fmt = "%(levelname)s %(name)s: %(message)s"
-    if not os.environ.get("JOURNAL_STREAM"):
-        fmt = "%(asctime)s.%(msecs)03d " + fmt
+    """Log at ``level`` and above as ``LEVEL logger: message`` lines.
+
+    In a terminal (or a pipe, a file): to stdout, each line starting with the time
+    (``HH:MM:SS.mmm``). Under systemd, when ``JOURNAL_STREAM`` names stdout or stderr
+    (:func:`robotapp.runtime.journal.journal_stream`): to that stream, without the time
+    (journald adds its own), every line of a record (a traceback's too) starting with the
+    record's syslog priority, ``<2>`` critical, ``<3>`` error, ``<4>`` warning, ``<6>``
+    info, ``<7>`` debug, so that ``journalctl -p warning`` filters; Python warnings and
+    uncaught exceptions are logged there as well (:func:`~robotapp.runtime.journal.
+    log_to_journal`)."""
+    from robotapp.runtime import journal
+
+    stream = journal.journal_stream()
+    if stream is not None:
+        journal.log_to_journal(stream, level)
+        return
     logging.basicConfig(
-        stream=sys.stdout, level=level.upper(), format=fmt, datefmt="%H:%M:%S", force=True
+        stream=sys.stdout,
+        level=level.upper(),
+        format="%(asctime)s.%(msecs)03d " + journal.JOURNAL_FORMAT,
+        datefmt="%H:%M:%S",
+        force=True,
     )
 
 
@@ -74,13 +89,37 @@ def fail(message: str, kind: str = "error") -> int:
     return EXIT_USAGE
 
 
+def config_path(name_or_path: str) -> Path:
+    """A configuration file: ``name_or_path`` itself when it names a file (or looks like a
+    path), else the built-in configuration of that name (``dry-run``, ``sim``, ``robot``:
+    ``robotapp config list``)."""
+    from robotapp.resources import builtin_configs
+
+    path = Path(name_or_path)
+    builtin = builtin_configs().get(name_or_path.removesuffix(".toml"))
+    if path.exists() or builtin is None or len(path.parts) > 1:
+        return path
+    return builtin
+
+
+def scenario_path(name_or_path: str) -> Path:
+    """A scenario file: ``name_or_path`` itself when it names a file (or looks like a path
+    with a folder), else the built-in scenario of that name (``walker_approaches``,
+    ``guidance/walker``: ``robotapp config list``)."""
+    from robotapp.resources import builtin_scenarios
+
+    path = Path(name_or_path)
+    builtin = builtin_scenarios().get(name_or_path.removesuffix(".toml"))
+    return path if path.exists() or builtin is None else builtin
+
+
 def load(path: str, overrides: list[str]) -> AppConfig | None:
-    """The configuration at ``path`` with ``overrides``; None (the error printed) when it
-    does not load."""
+    """The configuration ``path`` (a file, or a built-in configuration's name) with
+    ``overrides``; None (the error printed) when it does not load."""
     from robotapp.runtime.config import ConfigError, load_config
 
     try:
-        return load_config(path, overrides)
+        return load_config(config_path(path), overrides)
     except ConfigError as exc:
         fail(str(exc), "configuration error")
         return None

@@ -7,7 +7,7 @@ import argparse
 import time
 from pathlib import Path
 
-from robotapp.cli.common import EXIT_USAGE, Subparsers, add_overrides, load
+from robotapp.cli.common import EXIT_USAGE, Subparsers, add_overrides, load, scenario_path
 from robotapp.cli.run import run_app
 from robotapp.resources import CONFIG_DIR
 
@@ -18,12 +18,16 @@ def add_parser(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         NAME, help="run the app closed loop in a scenario's simulated world (virtual time)"
     )
-    parser.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
+    parser.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help="scenario file (TOML), or a built-in scenario's name (robotapp config list)",
+    )
     parser.add_argument(
         "--config",
         default=None,
         metavar="FILE",
-        help="configuration (default: config/sim.toml of this checkout)",
+        help="configuration file or built-in name (default: the built-in sim)",
     )
     add_overrides(parser)
     parser.add_argument(
@@ -49,7 +53,7 @@ def add_parser(subparsers: Subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config_path = args.config or str(CONFIG_DIR / "sim.toml")
-    scenario = Path(args.scenario).resolve()
+    scenario = scenario_path(args.scenario).resolve()
     overrides = [f"camera.scenario={scenario}", *args.overrides]
     if args.realtime:
         overrides.append("service.clock=monotonic")

@@ -23,6 +23,7 @@ def option(
     path: str | None = None,
     length: int | None = None,
     required: bool = False,
+    shipped: str | None = None,
 ) -> Any:
     """A dataclass field with validation metadata.
 
@@ -31,7 +32,10 @@ def option(
     ``"dir"`` for a path that must exist when not empty (relative paths are taken
     from the config file's folder), or ``"out"`` for one that will be written (only
     resolved: its folder is created when it is written); ``length`` fixes a list's
-    length; ``required`` options must be given, not empty (their default is only what
+    length; ``shipped`` names a file the package ships that the value ``"shipped"`` of a
+    path option stands for (``"detector"``, ``"tracking-params"``: resolved by the
+    configuration loader, so a configuration file works wherever it is copied);
+    ``required`` options must be given, not empty (their default is only what
     ``check-config`` shows).
     """
     meta = {
@@ -43,6 +47,7 @@ def option(
         "path": path,
         "length": length,
         "required": required,
+        "shipped": shipped,
     }
     if isinstance(default, list):
         value = list(default)

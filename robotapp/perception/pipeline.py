@@ -47,10 +47,11 @@ class ProposalPipelineConfig:
     """``[perception] kind = "proposals"``: the paper's depth proposals + Fast R-CNN."""
 
     model: str = option(
-        "",
-        "ONNX Fast R-CNN model (shipped: models/detector.onnx, its card models/README.md); "
-        "required",
+        "shipped",
+        'ONNX Fast R-CNN model; "shipped" = the detector the package ships '
+        "(models/detector.onnx, its card models/README.md)",
         path="file",
+        shipped="detector",
         required=True,
     )
     threads: int = option(2, "onnxruntime intra-op threads", min=1, max=64)

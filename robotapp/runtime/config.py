@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from robotapp import resources
 from robotapp.behaviors.navigation import NavigationConfig
 from robotapp.behaviors.registry import BEHAVIORS
 from robotapp.common.options import option
@@ -34,6 +35,15 @@ from robotapp.perception.registry import PIPELINES
 from robotapp.perception.tracking.tracker import TrackerConfig
 from robotapp.runtime.governor import MotionConfig
 from robotapp.view.config import ViewConfig
+
+#: The value of a path option that stands for the file the package ships (its option names
+#: which one with ``shipped=``).
+SHIPPED_VALUE = "shipped"
+#: option(shipped=NAME) -> the shipped file (robotapp.resources)
+SHIPPED_FILES: dict[str, Callable[[], Path]] = {
+    "detector": lambda: resources.SHIPPED_MODEL,
+    "tracking-params": lambda: resources.SHIPPED_PARAMS,
+}
 
 
 class ConfigError(ValueError):
@@ -242,6 +252,8 @@ def _check_value(value: Any, tp: Any, meta: dict[str, Any], base_dir: Path) -> t
     if meta.get("choices") and converted not in meta["choices"]:
         return None, f"is not allowed: must be {_allowed(meta, tp)}"
     kind = meta.get("path")
+    if kind and converted == SHIPPED_VALUE and meta.get("shipped"):
+        return str(SHIPPED_FILES[meta["shipped"]]()), ""
     if kind and converted:
         path = Path(converted).expanduser()
         if not path.is_absolute():

@@ -7,5 +7,5 @@ and the event timeline, :mod:`~robotapp.view.draw` draws one frame (OpenCV),
 (``robotapp view``). The running app's live view and video are in
 :mod:`~robotapp.view.live` and :mod:`~robotapp.view.recorder` (``[view]``:
 :mod:`~robotapp.view.config`). OpenCV, imageio, imageio-ffmpeg and foxglove-sdk come with
-the optional extra ``view`` (``pip install -e '.[view]'``).
+the optional extra ``view`` (``pip install 'robotapp[view]'``).
 """

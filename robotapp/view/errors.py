@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 #: How to install what the view needs.
-INSTALL_HINT = "pip install -e '.[view]'"
+INSTALL_HINT = "pip install 'robotapp[view]'"
 
 
 class ViewError(ValueError):
@@ -25,3 +25,7 @@ class MissingExtraError(ImportError):
                 f"{what} needs the package {package_or_message!r}: install it with {INSTALL_HINT}"
             )
         super().__init__(message)
+
+
+class McapError(OSError):
+    """The MCAP file of ``[view] mcap`` cannot be written; the message names the file."""

@@ -74,8 +74,10 @@ class TrackerConfig:
 
     params: str = option(
         "",
-        "tracking parameter file from `robotapp estimate-params` (empty = generic defaults)",
+        "tracking parameter file from `robotapp estimate-params` (empty = generic defaults; "
+        '"shipped" = the parameters estimated for the shipped detector)',
         path="file",
+        shipped="tracking-params",
     )
     gate_chi2: float = option(
         5.991,
