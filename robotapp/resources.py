@@ -45,3 +45,13 @@ def builtin_scenarios() -> dict[str, Path]:
         p.relative_to(SCENARIO_DIR).with_suffix("").as_posix(): p
         for p in sorted(SCENARIO_DIR.rglob("*.toml"))
     }
+
+
+def shipped_files() -> dict[str, Path]:
+    """Every file of the configuration folder by its path there (``dry-run.toml``,
+    ``robotapp.service``, ``udev/90-robotapp.rules``, ``params/synthetic.toml``, ...)."""
+    return {
+        p.relative_to(CONFIG_DIR).as_posix(): p
+        for p in sorted(CONFIG_DIR.rglob("*"))
+        if p.is_file() and p.suffix in (".toml", ".service", ".rules")
+    }

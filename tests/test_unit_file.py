@@ -37,7 +37,7 @@ def test_systemd_analyze_accepts_the_unit(tmp_path: Path) -> None:
     assert analyze, "systemd-analyze missing: `make setup` installs Debian's systemd"
     robotapp = Path(sys.executable).with_name("robotapp")
     unit = tmp_path / "robotapp.service"
-    unit.write_text(UNIT.read_text().replace("/opt/robotapp/.venv/bin/robotapp", str(robotapp)))
+    unit.write_text(UNIT.read_text().replace("/opt/robotapp/venv/bin/robotapp", str(robotapp)))
     result = subprocess.run(
         [analyze, "verify", str(unit)],
         capture_output=True,
