@@ -65,7 +65,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from robotapp.common.options import option
-from robotapp.common.types import ZERO_VELOCITY, BaseState, Velocity
+from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
 
 #: The goals :meth:`Navigator.start` accepts.
 GOALS: tuple[str, ...] = ("stairs", "elevator", "home")
@@ -100,10 +100,12 @@ class NavigationConfig:
     distance.
     """
 
-    home: list[float] = option(
-        [0.0, 0.0, 0.0],
-        "home pose [x, y, yaw_deg] (odometry frame) where the robot waits for visitors",
-        length=3,
+    home_x_m: float = option(
+        0.0, "home pose, where the robot waits for visitors: x (m, odometry frame)"
+    )
+    home_y_m: float = option(0.0, "home pose: y (m, odometry frame)")
+    home_yaw_deg: float = option(
+        0.0, "home pose: heading (deg, 0 = +x, 90 = +y)", min=-180.0, max=180.0
     )
     stairs_route: list[list[float]] = option(
         [[0.8, 0.9], [3.5, 1.0]], "route to the stairs: " + _ROUTE_DOC
@@ -158,17 +160,24 @@ class NavigationConfig:
                     f"{name} = {getattr(self, name)!r} {problem}: expected a non-empty list "
                     "of [x, y] waypoints (finite numbers, m)"
                 )
-        if not (
-            isinstance(self.home, list | tuple)
-            and len(self.home) == 3
-            and all(_finite_number(v) for v in self.home)
-        ):
-            raise ValueError(f"home = {self.home!r} must be [x, y, yaw_deg] (finite numbers)")
+        for name in ("home_x_m", "home_y_m", "home_yaw_deg"):
+            if not _finite_number(getattr(self, name)):
+                raise ValueError(f"{name} = {getattr(self, name)!r} must be a finite number")
         if self.slow_distance_m <= self.stop_distance_m:
             raise ValueError(
                 f"slow_distance_m = {self.slow_distance_m!r} must be greater than "
                 f"stop_distance_m = {self.stop_distance_m!r}"
             )
+
+    def home_pose(self) -> Pose2D:
+        """The home pose (x m, y m, yaw rad): the ``home_*`` options, the yaw in radians."""
+        return Pose2D(self.home_x_m, self.home_y_m, math.radians(self.home_yaw_deg))
+
+    @property
+    def home(self) -> list[float]:
+        """The home pose as ``[x m, y m, yaw deg]``, the options as they are written; for
+        readers that draw it (the operator view). The navigator takes :meth:`home_pose`."""
+        return [self.home_x_m, self.home_y_m, self.home_yaw_deg]
 
     def route(self, goal: str) -> tuple[list[tuple[float, float]], float]:
         """(waypoints, final heading in rad) of ``"stairs"`` or ``"elevator"``."""
@@ -297,11 +306,11 @@ class Navigator:
             raise ValueError(f"unknown goal {goal!r}: expected one of {', '.join(GOALS)}")
         if not math.isfinite(speed_limit_mps):
             raise ValueError(f"speed limit {speed_limit_mps!r} is not a finite number")
-        home = self.config.home
         if goal == "home":
+            home = self.config.home_pose()
             self._trail_at_start = list(self._trail)
-            self._waypoints = [*reversed(self._trail), (float(home[0]), float(home[1]))]
-            self._final_yaw = math.radians(home[2])
+            self._waypoints = [*reversed(self._trail), (float(home.x), float(home.y))]
+            self._final_yaw = home.yaw
             self._resume = 0
         else:
             self._waypoints, self._final_yaw = self.config.route(goal)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import asyncio
+import logging
+import re
 import threading
 from collections.abc import AsyncIterator
 from pathlib import Path
@@ -10,7 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Velocity
+from robotapp import cli
+from robotapp.common.classes import CLASSES, PERSON_CLASSES
+from robotapp.common.types import CameraMount, DepthFrame, Intrinsics, Pose2D, Velocity
 from robotapp.drivers.camera import DepthCamera
 from robotapp.drivers.clock import MonotonicClock
 from robotapp.drivers.errors import DriverError
@@ -18,8 +22,8 @@ from robotapp.drivers.sim.config import KinematicBaseConfig
 from robotapp.drivers.sim.kinematic_base import KinematicBase
 from robotapp.drivers.speech.config import LogSpeakerConfig
 from robotapp.drivers.speech.log_speaker import LogSpeaker
-from robotapp.perception.types import PeopleEstimate
-from robotapp.runtime.app import App
+from robotapp.perception.types import PeopleEstimate, TrackedPerson
+from robotapp.runtime.app import App, PeopleSeen
 from robotapp.runtime.config import load_config
 from robotapp.runtime.systemd import Notifier
 
@@ -164,7 +168,7 @@ async def test_the_behavior_drives_the_base_through_the_governor() -> None:
     app, base = make_app(
         ListCamera(good(40), period=1 / 15),
         "guidance.kind=constant",
-        "guidance.velocity=[0.3, 0.0, 0.0]",
+        "guidance.vx_mps=0.3",
         "guidance.duration_s=0",
     )
     assert await asyncio.wait_for(app.run(), 10) == 0
@@ -221,3 +225,56 @@ def test_the_status_line_shows_a_live_cameras_link_and_a_real_bases(
     assert line.endswith("| base reconnecting: connection refused")
     link["camera"] = "ok"
     assert "(device" not in app.status_line()
+
+
+# -- what perception found over the run ----------------------------------------------------
+def person(track_id: int, cls: str) -> TrackedPerson:
+    probs = np.full(len(CLASSES), 0.02)
+    probs[CLASSES.index(cls)] = 0.9
+    return TrackedPerson(
+        track_id, (2.0, 0.0), np.eye(2), (0.0, 0.0), np.eye(2), probs, 2, True, False
+    )
+
+
+def estimate(stamp: float, *people: TrackedPerson) -> PeopleEstimate:
+    return PeopleEstimate(0, stamp, Pose2D(), people)
+
+
+def test_people_seen_counts_the_tracks_that_lasted_by_their_final_class() -> None:
+    seen = PeopleSeen(min_s=1.0)
+    assert seen.summary() == "seen 0"
+    for k in range(16):  # 1.5 s at 10 Hz
+        t = k / 10
+        tracks = [person(1, "pedestrian" if k < 8 else "walker")]  # the HMM changes its mind
+        if k < 5:
+            tracks.append(person(2, "crutches"))  # 0.4 s: a blip
+        if k >= 6:
+            tracks.append(person(3, "pedestrian"))  # 0.9 s so far
+        seen.update(estimate(t, *tracks))
+    assert seen.summary() == "seen 1 (walker)"
+    seen.update(estimate(1.7, person(3, "pedestrian")))  # track 1 ends; 3 has lasted 1.1 s
+    assert seen.summary() == "seen 2 (pedestrian, walker)"
+    assert dict(seen.finished) == {"walker": 1}  # track 1 counted and forgotten
+    seen.update(estimate(0.0, person(3, "pedestrian")))  # a replay starting over
+    seen.update(estimate(1.0, person(3, "pedestrian"), person(4, "pedestrian")))
+    assert seen.summary() == "seen 3 (2 pedestrian, walker)"  # the new track 3 counts anew
+    seen.update(estimate(1.1))
+    assert seen.counts() == {"walker": 1, "pedestrian": 2} and not seen._active
+
+
+def test_the_dry_run_of_the_built_in_sample_says_who_was_seen(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """`robotapp run --config config/dry-run.toml` as a newcomer runs it (robotapp.cli.main,
+    in-process; the built-in sample, generated on first use, replayed at its recorded
+    pace): the summary names the people perception found and their classes."""
+    monkeypatch.setattr(cli.common, "setup_logging", lambda level: None)  # keep pytest's
+    with caplog.at_level(logging.INFO):
+        assert cli.main(["run", "--config", str(ROOT / "config/dry-run.toml")]) == 0
+    summaries = [r.getMessage() for r in caplog.records if r.getMessage().startswith("summary:")]
+    assert len(summaries) == 1, caplog.text
+    match = re.search(r" \| people (\d+), seen (\d+) \(([a-z_, \d]+)\) \| ", summaries[0])
+    assert match, summaries[0]
+    classes = {c.split()[-1] for c in match[3].split(", ")}
+    assert int(match[2]) >= 1 and classes <= set(PERSON_CLASSES)
+    assert "walker" in classes  # the person with the rollator coming up to the robot

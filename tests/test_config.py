@@ -73,7 +73,21 @@ CASES = {
     "bad --set key": ("", ["camera.colour=1"], ["--set camera.colour=1", "colour"]),
     "bad --set value": ("", ["motion.rate_hz=-3"], ["--set motion.rate_hz=-3", "rate_hz", ">="]),
     "bad --set section": ("", ["cam.pace=fast"], ["--set cam.pace=fast", "[cam]"]),
-    "list length": ("[base]\nstart_pose = [1.0, 2.0]\n", [], ["start_pose", "3 elements"]),
+    "old angle name": (
+        "[base]\nstart_pose = [1.0, 2.0, 0.5]\n",
+        [],
+        ["start_pose", "unknown key", "start_x_m", "start_y_m", "start_yaw_deg"],
+    ),
+    "old velocity name": (
+        "[guidance]\nkind = 'constant'\nvelocity = [0.2, 0, 0]\n",
+        [],
+        ["velocity", "unknown key", "vx_mps", "vy_mps", "omega_radps"],
+    ),
+    "angle out of range": (
+        "[base]\nstart_yaw_deg = 90\n",
+        ["base.start_yaw_deg=270"],
+        ["--set base.start_yaw_deg=270", "start_yaw_deg", "<= 180.0"],
+    ),
     "not toml": ("[camera\n", [], ["not valid TOML"]),
 }
 
@@ -124,7 +138,11 @@ def test_override_values_are_toml_or_plain_strings() -> None:
     assert parse_override("motion.rate_hz=20") == ("motion", "rate_hz", 20)
     assert parse_override("camera.pace=fast") == ("camera", "pace", "fast")
     assert parse_override("camera.loop=true") == ("camera", "loop", True)
-    assert parse_override("base.start_pose=[1, 2, 0.5]") == ("base", "start_pose", [1, 2, 0.5])
+    assert parse_override("navigation.stairs_route=[[1, 2.5]]") == (
+        "navigation",
+        "stairs_route",
+        [[1, 2.5]],
+    )
     with pytest.raises(ConfigError):
         parse_override("=3")
 
@@ -137,7 +155,7 @@ def test_int_is_accepted_for_float_and_bool_is_not_a_number(tmp_path: Path) -> N
 
 
 def test_render_round_trips(tmp_path: Path) -> None:
-    config = load_config(DRY_RUN, ["guidance.kind=constant", "guidance.velocity=[0.2, 0, 0]"])
+    config = load_config(DRY_RUN, ["guidance.kind=constant", "guidance.vx_mps=0.2"])
     again = write(tmp_path, render_config(config))
     assert load_config(again).guidance == config.guidance
 

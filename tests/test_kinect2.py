@@ -169,7 +169,7 @@ def test_kinect2_kind_is_refused_when_pylibfreenect2_is_missing(tmp_path: Path) 
     text = str(err.value)
     assert text.startswith(f'{path}: [camera] kind = "kinect2"')
     assert "pylibfreenect2 is not installed" in text
-    assert "'.[kinect]'" in text and "docs/hardware.md" in text
+    assert "'robotapp[kinect]'" in text and "docs/hardware.md" in text
 
 
 def test_check_config_exits_2_naming_camera_kind(capsys: pytest.CaptureFixture[str]) -> None:

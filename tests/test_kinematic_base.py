@@ -52,11 +52,18 @@ async def test_a_full_circle_returns_to_the_start() -> None:
 async def test_sideways_motion_is_rotated_into_the_world() -> None:
     clock = Clock()
     base = KinematicBase(
-        KinematicBaseConfig(start_pose=[1.0, 2.0, math.pi / 2], max_accel_mps2=100.0), clock
+        KinematicBaseConfig(start_x_m=1.0, start_y_m=2.0, start_yaw_deg=90.0, max_accel_mps2=100.0),
+        clock,
     )
     await drive(base, clock, (0.5, 0.0, 0.0), 2.0, rate=100)
     pose = (await base.state()).pose
     assert math.isclose(pose.x, 1.0, abs_tol=1e-3) and math.isclose(pose.y, 3.0, abs_tol=0.02)
+
+
+async def test_the_start_pose_options_are_metres_and_degrees() -> None:
+    config = KinematicBaseConfig(start_x_m=1.0, start_y_m=-2.0, start_yaw_deg=-90.0)
+    pose = (await KinematicBase(config, Clock()).state()).pose
+    assert (pose.x, pose.y) == (1.0, -2.0) and math.isclose(pose.yaw, -math.pi / 2)
 
 
 async def test_stops_without_commands_and_on_bumper() -> None:

@@ -118,7 +118,7 @@ def inside_corridor(run: Run, half_width: float = 2.0) -> bool:
 def test_reaches_each_goal_and_returns_home(goal: str, speed: float) -> None:
     cfg = NavigationConfig()
     nav = Navigator(cfg)
-    home = Pose2D(cfg.home[0], cfg.home[1], math.radians(cfg.home[2]))
+    home = cfg.home_pose()
     nav.start(goal, speed)
     assert nav.goal == goal
     out = drive(nav, home)
@@ -396,10 +396,36 @@ def test_default_routes_are_valid_config() -> None:
     config = config_from_dict({}, Path("x.toml"))
     assert config.navigation == NavigationConfig()
     custom = config_from_dict(
-        {"navigation": {"stairs_route": [[1, 2], [3.5, 2]], "home": [1, 0, 90]}}, Path("x.toml")
+        {
+            "navigation": {
+                "stairs_route": [[1, 2], [3.5, 2]],
+                "home_x_m": 1,
+                "home_y_m": 0,
+                "home_yaw_deg": 90,
+            }
+        },
+        Path("x.toml"),
     )
     assert custom.navigation.stairs_route == [[1.0, 2.0], [3.5, 2.0]]
     assert custom.navigation.route("stairs")[0][-1] == (3.5, 2.0)
+    assert custom.navigation.home_pose() == Pose2D(1.0, 0.0, math.pi / 2)  # degrees in
+
+
+def test_the_old_home_list_is_an_unknown_key_naming_the_new_ones() -> None:
+    with pytest.raises(ConfigError) as info:
+        config_from_dict({"navigation": {"home": [1, 0, 90]}}, Path("x.toml"))
+    message = str(info.value)
+    assert "unknown key 'home'" in message
+    assert all(k in message for k in ("home_x_m", "home_y_m", "home_yaw_deg"))
+
+
+def test_a_home_away_from_the_origin_is_reached_at_its_heading_in_degrees() -> None:
+    cfg = NavigationConfig(home_x_m=0.3, home_y_m=-0.2, home_yaw_deg=30.0)
+    nav = Navigator(cfg)
+    nav.start("home", 0.4)
+    back = drive(nav, Pose2D(0.0, 0.0, 0.0))
+    assert back.status == "arrived"
+    assert_at(back.pose, (0.3, -0.2), math.radians(30.0), cfg)
 
 
 @pytest.mark.parametrize(
@@ -411,7 +437,7 @@ def test_default_routes_are_valid_config() -> None:
         ("elevator_route", [1.0, 2.0], "list"),
         ("elevator_route", [["a", 2.0]], "list"),
         ("stairs_route", [[1.0, math.inf]], "list"),
-        ("home", [0.0, 0.0], "3 elements"),
+        ("home_yaw_deg", 270.0, "<= 180.0"),
         ("slow_distance_m", 0.3, "greater than stop_distance_m"),
     ],
 )

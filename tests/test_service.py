@@ -75,7 +75,8 @@ def test_notify_lifecycle_watchdog_and_sigterm(tmp_path: Path, small_recording: 
         tmp_path,
         small_recording,
         "guidance.kind=constant",
-        "guidance.velocity=[0.3, 0.0, 0.2]",
+        "guidance.vx_mps=0.3",
+        "guidance.omega_radps=0.2",
         "guidance.duration_s=0",
     )
     try:

@@ -50,7 +50,7 @@ async def test_commands_move_the_camera_through_the_world(tmp_path: Path) -> Non
     app = sim_app(
         scenario(tmp_path),
         "guidance.kind=constant",
-        "guidance.velocity=[0.4, 0.0, 0.0]",
+        "guidance.vx_mps=0.4",
         "guidance.duration_s=2.0",
     )
     assert isinstance(app.clock, VirtualClock)
@@ -71,7 +71,7 @@ async def test_a_follower_leaves_three_seconds_after_the_robot_stops(tmp_path: P
     app = sim_app(
         scenario(tmp_path, duration=8.0, then="follow_robot"),
         "guidance.kind=constant",
-        "guidance.velocity=[0.4, 0.0, 0.0]",
+        "guidance.vx_mps=0.4",
         "guidance.duration_s=2.0",
     )
     assert await asyncio.wait_for(app.run(), 180) == 0
@@ -89,7 +89,8 @@ async def test_two_runs_decide_the_same(tmp_path: Path) -> None:
         app = sim_app(
             scenario(tmp_path, duration=3.0),
             "guidance.kind=constant",
-            "guidance.velocity=[0.3, 0.0, 0.3]",
+            "guidance.vx_mps=0.3",
+            "guidance.omega_radps=0.3",
             "guidance.duration_s=0",
         )
         assert await asyncio.wait_for(app.run(), 120) == 0

@@ -4,9 +4,11 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from robotapp.common.options import option
+from robotapp.common.types import Pose2D
 
 
 @dataclass
@@ -45,9 +47,15 @@ class BaseLimitsConfig:
 class KinematicBaseConfig(BaseLimitsConfig):
     """``[base] kind = "kinematic"``: a simulated base on its own (no world around it)."""
 
-    start_pose: list[float] = option(
-        [0.0, 0.0, 0.0], "initial odometry pose [x m, y m, yaw rad]", length=3
+    start_x_m: float = option(0.0, "initial odometry pose: x (m)")
+    start_y_m: float = option(0.0, "initial odometry pose: y (m)")
+    start_yaw_deg: float = option(
+        0.0, "initial odometry pose: heading (deg, 0 = +x, 90 = +y)", min=-180.0, max=180.0
     )
+
+    def start_pose(self) -> Pose2D:
+        """The initial odometry pose (x m, y m, yaw rad): the options, the yaw in radians."""
+        return Pose2D(self.start_x_m, self.start_y_m, math.radians(self.start_yaw_deg))
 
 
 @dataclass
@@ -61,5 +69,5 @@ class SimCameraConfig:
     """``[camera] kind = "sim"``: the depth camera of the closed-loop world."""
 
     scenario: str = option(
-        "", "scenario file (format: ../shared/specs/scenario.md)", path="file", required=True
+        "", "scenario file (format: docs/scenario-format.md)", path="file", required=True
     )

@@ -19,7 +19,7 @@ import math
 from robotapp.common.types import BaseState, Pose2D, Velocity
 from robotapp.drivers.base import MobileBase
 from robotapp.drivers.clock import Clock
-from robotapp.drivers.sim.config import BaseLimitsConfig
+from robotapp.drivers.sim.config import BaseLimitsConfig, KinematicBaseConfig
 from robotapp.drivers.velocity_trace import VelocityTrace
 
 _MAX_STEP_S = 0.01
@@ -37,11 +37,15 @@ class KinematicBase(MobileBase):
     """Simulated holonomic base integrating odometry on the given clock."""
 
     def __init__(self, config: BaseLimitsConfig, clock: Clock, start: Pose2D | None = None) -> None:
-        """``start`` defaults to ``config.start_pose`` when the config has one, else the origin."""
+        """``start`` defaults to the pose of a :class:`KinematicBaseConfig`
+        (``start_x_m``, ``start_y_m``, ``start_yaw_deg``), else the origin."""
         self.config = config
         self.clock = clock
         if start is None:
-            start = Pose2D(*getattr(config, "start_pose", (0.0, 0.0, 0.0)))
+            if isinstance(config, KinematicBaseConfig):
+                start = config.start_pose()
+            else:
+                start = Pose2D(0.0, 0.0, 0.0)
         self._pose = start
         self._velocity = Velocity()
         self._command = Velocity()

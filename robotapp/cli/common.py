@@ -84,8 +84,13 @@ def setup_logging(level: str) -> None:
 
 
 def fail(message: str, kind: str = "error") -> int:
-    """Print ``robotapp: <kind>: <message>`` to stderr; the usage exit status (2)."""
-    print(f"robotapp: {kind}: {message}", file=sys.stderr)
+    """Print ``robotapp: <kind>: <message>`` to stderr (at priority error in the journal);
+    the usage exit status (2)."""
+    import logging
+
+    from robotapp.runtime.journal import prefix
+
+    print(f"{prefix(sys.stderr, logging.ERROR)}robotapp: {kind}: {message}", file=sys.stderr)
     return EXIT_USAGE
 
 
