@@ -4,6 +4,7 @@ operator view of a running app ([view] live / video)."""
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -15,11 +16,20 @@ import websockets  # the dev extra's Foxglove client
 from robotapp.common.types import Pose2D
 from robotapp.view import live as live_module
 from robotapp.view.config import ViewConfig
+from robotapp.view.frame import ViewFrame
 from robotapp.view.live import TOPICS, LiveView
+from robotapp.view.topics import OPTICAL_FRAME
 from tests.test_view import scripted_view
 
 SUBPROTOCOL = "foxglove.sdk.v1"  # the SDK's WebSocket subprotocol
 MESSAGE_DATA = 0x01  # binary opcode: [op u8][subscription id u32][log time u64][payload]
+
+
+def stamped(odom: Pose2D, stamp: float) -> ViewFrame:
+    """The scripted view at ``odom``, its frame captured at ``stamp`` (the view's rate
+    limit counts the frames' own time)."""
+    view = scripted_view(odom)
+    return dataclasses.replace(view, frame=dataclasses.replace(view.frame, stamp=stamp), t=stamp)
 
 
 async def _advertised(ws) -> dict[str, int]:
@@ -68,7 +78,7 @@ def test_a_subscribed_client_receives_the_view_the_map_and_the_guidance_log() ->
     live.start()
     try:
         assert live.port and live.port != 8765
-        frames = [scripted_view(Pose2D(0.1 * k, 0.0, 0.0)) for k in range(3)]
+        frames = [stamped(Pose2D(0.1 * k, 0.0, 0.0), 0.1 * k) for k in range(3)]
         got = asyncio.run(
             _collect(live.port, ["/view", "/map", "/tf", "/guidance"], frames, live, 1.5)
         )
@@ -84,14 +94,35 @@ def test_a_subscribed_client_receives_the_view_the_map_and_the_guidance_log() ->
     assert live.published >= 1 and live.errors == 0
 
 
+def test_the_camera_topics_are_in_the_optical_frame_of_tf() -> None:
+    """/depth, its calibration and the raw depth name the optical frame that /tf links to
+    base_link (the mount), as ROS tools expect."""
+    live = LiveView(ViewConfig(live=True, port=0, rate_hz=20.0))
+    live.start()
+    try:
+        topics = ["/depth", "/depth/camera_info", "/depth/raw", "/tf"]
+        frames = [stamped(Pose2D(0.0, 0.0, 0.0), 0.1 * k) for k in range(2)]
+        got = asyncio.run(_collect(live.port, topics, frames, live, 1.5))
+    finally:
+        live.stop()
+    optical = OPTICAL_FRAME.encode()
+    assert got["/depth"] and all(optical in p for p in got["/depth"])
+    assert got["/depth/camera_info"] and all(
+        optical in p and b"plumb_bob" in p for p in got["/depth/camera_info"]
+    )
+    assert got["/depth/raw"] and all(optical in p and b"16UC1" in p for p in got["/depth/raw"])
+    assert all(b"odom" in p and b"base_link" in p and optical in p for p in got["/tf"])
+    assert live.errors == 0
+
+
 def test_nothing_is_drawn_while_nobody_watches(monkeypatch: pytest.MonkeyPatch) -> None:
     drawn: list[int] = []
     monkeypatch.setattr(live_module, "draw_view", lambda view, *a: drawn.append(1))
     live = LiveView(ViewConfig(live=True, port=0, rate_hz=50.0))
     live.start()
     try:
-        for _ in range(5):
-            live.offer(scripted_view(Pose2D(0.0, 0.0, 0.0)))
+        for k in range(5):
+            live.offer(stamped(Pose2D(0.0, 0.0, 0.0), 0.03 * k))
             time.sleep(0.03)
         time.sleep(0.2)
     finally:
@@ -104,16 +135,16 @@ def test_offer_never_waits_and_the_rate_is_limited() -> None:
     live = LiveView(ViewConfig(live=True, port=0, rate_hz=5.0))
     live.start()
     try:
-        view = scripted_view(Pose2D(0.0, 0.0, 0.0))
+        views = [stamped(Pose2D(0.0, 0.0, 0.0), 0.0025 * k) for k in range(200)]  # 0..0.5 s
         started = time.perf_counter()
-        for _ in range(200):
+        for view in views:
             live.offer(view)
         offered_in = time.perf_counter() - started
         time.sleep(0.5)
     finally:
         live.stop()
     assert offered_in < 0.05  # a slot swap, never a draw
-    assert live.published <= 4  # 5 Hz over ~0.5 s (+ the first frame at once)
+    assert 1 <= live.published <= 3  # 5 Hz of the frames' time over 0.5 s: 0, 0.2, 0.4
 
 
 def test_the_port_in_use_is_a_clear_error() -> None:

@@ -1,14 +1,20 @@
 """The operator view of a run (``[view]``, robotapp/view/, docs/view.md): the live
-Foxglove view and the video recorder, fed from the perception thread.
+Foxglove view, its MCAP file and the video recorder, fed from the perception thread.
 
-Either failing to start (foxglove-sdk or imageio-ffmpeg missing, the port taken) is
-logged and the run goes on without it: the operator view never stops the robot.
+One :class:`~robotapp.view.live.LiveView` publishes to the server (``[view] live``) and
+the MCAP file (``[view] mcap``), either or both. Any of them failing to start
+(foxglove-sdk or imageio-ffmpeg missing, the port taken, a folder not writable) is
+logged and the run goes on without it: the operator view never stops the robot. The
+app's shutdown (the end of the run, SIGTERM, SIGINT) calls :meth:`OperatorView.stop`,
+which finishes the MCAP file and the video.
 """
 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
+import time
 from typing import Any
 
 from robotapp.common.types import DepthFrame
@@ -33,7 +39,8 @@ class OperatorView:
 
     @property
     def wanted(self) -> bool:
-        return bool(self.config.view.live or self.config.view.video)
+        view = self.config.view
+        return bool(view.live or view.mcap or view.video)
 
     def start(self, camera_fps: float | None) -> bool:
         """Start the live view and/or the recorder; True when one of them runs."""
@@ -48,17 +55,8 @@ class OperatorView:
         navigation = self.config.navigation
         self.state = ViewState()
         self.events.listeners.append(self.state.apply)
-        if view.live:
-            try:
-                from robotapp.view.live import LiveView
-
-                live = LiveView(view, guidance, navigation)
-                live.start()
-                self.live = live
-                self.events.emit("live_view", url=f"ws://{view.host}:{live.port}")
-            except Exception as exc:  # ImportError (no extra), OSError / RuntimeError (port)
-                log.error("live view not started: %s", exc)
-                self.events.emit("view_failed", what="live", error=str(exc))
+        if view.live or view.mcap:
+            self._start_live(view, guidance, navigation)
         if view.video:
             try:
                 from robotapp.view.recorder import ViewRecorder
@@ -74,6 +72,39 @@ class OperatorView:
                 log.error("video %s not recorded: %s", view.video, exc)
                 self.events.emit("view_failed", what="video", error=str(exc))
         return self.live is not None or self.recorder is not None
+
+    def _start_live(self, view: Any, guidance: Any, navigation: Any) -> None:
+        """The live view and/or its MCAP file; when one of the two fails, the other alone."""
+        from robotapp.view.errors import McapError
+
+        while view.live or view.mcap:
+            try:
+                from robotapp.view.live import LiveView
+
+                live = LiveView(
+                    view,
+                    guidance,
+                    navigation,
+                    lossless=isinstance(self.clock, VirtualClock),
+                    epoch_offset=time.time() - self.clock.now(),
+                    metadata={"config": str(self.config.source)},
+                )
+                live.start()
+            except Exception as exc:  # ImportError (no extra), OSError (port), McapError
+                failed_mcap = isinstance(exc, McapError) or not view.live
+                what = "mcap" if failed_mcap else "live"
+                log.error("%s not started: %s", "MCAP file" if what == "mcap" else "live view", exc)
+                self.events.emit("view_failed", what=what, error=str(exc))
+                if isinstance(exc, ImportError):
+                    return
+                view = dataclasses.replace(
+                    view, **({"mcap": ""} if what == "mcap" else {"live": False})
+                )
+                continue
+            self.live = live
+            if view.live:
+                self.events.emit("live_view", url=f"ws://{view.host}:{live.port}")
+            return
 
     def observe(self, frame: DepthFrame, estimate: PeopleEstimate) -> None:
         """In the perception thread: one view frame to the live view and the recorder."""
@@ -96,8 +127,11 @@ class OperatorView:
 
     async def stop(self) -> None:
         if self.live is not None:
-            await asyncio.to_thread(self.live.stop)
-            self.live = None
+            live, self.live = self.live, None
+            await asyncio.to_thread(live.stop)
+            if live.mcap_written is not None:
+                log.info("MCAP: %s (%d frames)", live.mcap_written, live.published)
+                self.events.emit("mcap", path=str(live.mcap_written), frames=live.published)
         if self.recorder is not None:
             recorder, self.recorder = self.recorder, None
             path = await asyncio.to_thread(recorder.close)

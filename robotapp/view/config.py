@@ -1,7 +1,8 @@
-"""``[view]``: the operator view of a running app - a Foxglove live view and a video.
+"""``[view]``: the operator view of a running app - a Foxglove live view, its channels
+kept in an MCAP file, and a video.
 
-Both are off by default (the robot's config leaves them off: nothing is served and
-nothing is drawn). docs/view.md says what they show and how to connect.
+All are off by default (the robot's config leaves them off: nothing is served, written
+or drawn). docs/view.md says what they show and how to connect or open them.
 """
 
 from __future__ import annotations
@@ -28,10 +29,18 @@ class ViewConfig:
     port: int = option(8765, "TCP port of the live view (0: any free port)", min=0, max=65535)
     rate_hz: float = option(
         5.0,
-        "the live view publishes at most this many frames a second (the rest are skipped)",
+        "the live view and the MCAP file take at most this many frames per second of the "
+        "camera's time (the rest are skipped)",
         min=0.0,
         max=60.0,
         min_exclusive=True,
+    )
+    mcap: str = option(
+        "",
+        "keep the live view's channels (/tf, the images, the calibration, the map, the "
+        "guidance log) in this MCAP file, with or without the live view; finished at "
+        "shutdown, SIGTERM included (empty: none)",
+        path="out",
     )
     video: str = option(
         "", "record the operator view of this run to this MP4 file (empty: none)", path="out"
@@ -47,3 +56,5 @@ class ViewConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.host, str) or not self.host.strip():
             raise ValueError(f"host must be an address, got {self.host!r}")
+        if self.mcap and not str(self.mcap).endswith(".mcap"):
+            raise ValueError(f"mcap must name a .mcap file, got {self.mcap!r}")

@@ -1,4 +1,5 @@
-"""The live operator view: Foxglove's WebSocket protocol, served by foxglove-sdk.
+"""The live operator view: Foxglove's WebSocket protocol, served by foxglove-sdk, and the
+same channels kept in an MCAP file (``[view] mcap``).
 
 Why Foxglove (docs/view.md): the operator needs nothing of ours - the Foxglove app
 (desktop or browser) connects to ``ws://HOST:PORT`` and shows images, 3D scenes and
@@ -8,22 +9,31 @@ common tool of robotics teams (ROS 2 bridges speak the same protocol); and the
 server is bound to loopback unless ``[view] host`` says otherwise (an SSH tunnel
 ``ssh -L 8765:localhost:8765 robot`` reaches it without opening a port).
 
-Topics (frame ids: ``odom`` = the odometry/world frame, ``base_link`` = the robot):
+Topics (:data:`~robotapp.view.topics.TOPIC_SCHEMAS`; the frames are those of
+:mod:`robotapp.view.topics`: ``odom``, ``base_link``, ``camera_depth_optical_frame``):
 
 - ``/view`` (CompressedImage, JPEG): the operator view of :func:`draw_view` - the
-  same picture as ``robotapp view`` and the videos;
-- ``/depth`` (CompressedImage, JPEG of the jet-coloured depth) and
-  ``/depth/annotations`` (ImageAnnotations: detections and track boxes with labels);
+  same picture as ``robotapp view`` and the videos (a picture: no frame id);
+- ``/depth`` (CompressedImage, JPEG of the jet-coloured depth, in the optical frame),
+  ``/depth/camera_info`` (CameraCalibration of the depth image), ``/depth/raw``
+  (RawImage ``16UC1``: millimetres, 0 = no reading) and ``/depth/annotations``
+  (ImageAnnotations: detections and track boxes with labels);
 - ``/map`` (SceneUpdate in ``odom``): the robot, each track (sphere, velocity arrow,
   id and class), the stairs and elevator routes, the area of interest;
-- ``/tf`` (FrameTransforms): ``odom`` -> ``base_link`` from the frame's odometry;
+- ``/tf`` (FrameTransforms): ``odom`` -> ``base_link`` from the frame's odometry and
+  ``base_link`` -> ``camera_depth_optical_frame`` from the camera's mount;
 - ``/guidance`` (Log): each new guidance state and spoken line.
 
+Every message of a frame carries the frame's capture time (its stamp on the app's
+clock, placed in the day by ``epoch_offset``), as its header stamp and its log time.
+
 Timing contract: :meth:`LiveView.offer` is called from the perception thread and
-returns at once - it only swaps the newest frame into a one-slot mailbox. A thread
-of the view's own draws, encodes and publishes at most ``rate_hz`` frames a second,
-and only the topics some client subscribed to (nothing is drawn while nobody
-watches).
+returns at once - it only swaps the newest frame into a one-slot mailbox (``lossless``,
+under a virtual clock: it waits until the view's thread has taken the previous frame,
+so every frame is seen and the run repeats exactly). A thread of the view's own draws,
+encodes and publishes at most ``rate_hz`` frames per second of the frames' own time,
+and only the topics that have a sink - a client subscribed to them, or the MCAP file
+(without either, nothing is drawn).
 """
 
 from __future__ import annotations
@@ -32,6 +42,7 @@ import logging
 import math
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -44,10 +55,18 @@ from robotapp.view.config import ViewConfig
 from robotapp.view.draw import ViewStyle, draw_view
 from robotapp.view.errors import MissingExtraError
 from robotapp.view.frame import ViewFrame
+from robotapp.view.topics import (
+    ODOM_FRAME,
+    OPTICAL_FRAME,
+    TOPIC_SCHEMAS,
+    camera_calibration,
+    frame_transforms,
+    raw_depth,
+)
 
 log = logging.getLogger("robotapp.view")
 
-TOPICS = ("/view", "/depth", "/depth/annotations", "/map", "/tf", "/guidance")
+TOPICS = tuple(TOPIC_SCHEMAS)
 JPEG_QUALITY = 80
 
 
@@ -57,7 +76,7 @@ def _import_foxglove() -> Any:
     except ImportError as exc:
         raise MissingExtraError(
             f"the live view needs foxglove-sdk ({exc}); install it with "
-            "`pip install -e '.[view]'` (make setup does)"
+            "`pip install 'robotapp[view]'` (make setup does)"
         ) from None
     return foxglove
 
@@ -81,10 +100,29 @@ def _colour(m: Any, rgb: tuple[int, int, int], a: float = 1.0) -> Any:
     return m.Color(r=rgb[0] / 255, g=rgb[1] / 255, b=rgb[2] / 255, a=a)
 
 
+def _channels(context: Any) -> dict[str, Any]:
+    """One channel per topic of TOPIC_SCHEMAS, on ``context``."""
+    from foxglove import channels as ch
+
+    kinds = {
+        "foxglove.CompressedImage": ch.CompressedImageChannel,
+        "foxglove.CameraCalibration": ch.CameraCalibrationChannel,
+        "foxglove.RawImage": ch.RawImageChannel,
+        "foxglove.ImageAnnotations": ch.ImageAnnotationsChannel,
+        "foxglove.SceneUpdate": ch.SceneUpdateChannel,
+        "foxglove.FrameTransforms": ch.FrameTransformsChannel,
+        "foxglove.Log": ch.LogChannel,
+    }
+    return {topic: kinds[schema](topic, context=context) for topic, schema in TOPIC_SCHEMAS.items()}
+
+
 class LiveView:
-    """Serves the operator view (module docstring). ``start()`` opens the server
-    (``OSError`` naming the address when it cannot: the port taken, a bad host),
-    ``offer()`` hands it a frame, ``stop()`` ends the thread and the server."""
+    """Publishes the operator view (module docstring) to what ``config`` asks for: the
+    server when ``live`` is on, the MCAP file when ``mcap`` names one. ``start()`` opens
+    them (``OSError`` naming the address when the server cannot start: the port taken, a
+    bad host; :class:`~robotapp.view.errors.McapError` naming the file), ``offer()``
+    hands it a frame, ``stop()`` ends the thread, finishes the file (``mcap_written``)
+    and stops the server."""
 
     def __init__(
         self,
@@ -92,16 +130,28 @@ class LiveView:
         guidance: GuidanceConfig | None = None,
         navigation: NavigationConfig | None = None,
         style: ViewStyle | None = None,
+        *,
+        lossless: bool = False,
+        epoch_offset: float | None = None,
+        metadata: dict[str, str] | None = None,
     ) -> None:
         self.config = config
         self.guidance = guidance or GuidanceConfig()
         self.navigation = navigation or NavigationConfig()
         self.style = style or ViewStyle()
+        self.lossless = lossless
+        #: seconds to add to a frame's stamp for the epoch time of its messages (None:
+        #: taken at the first frame published, as wall clock minus its stamp)
+        self.epoch_offset = epoch_offset
+        self.metadata = metadata
         self.offered = 0
         self.published = 0
+        self.skipped = 0  # frames taken but within the rate limit's period
         self.errors = 0
+        self.mcap_written: Path | None = None  # the finished MCAP file, after stop()
         self._fox = _import_foxglove()
         self._server: Any = None
+        self._mcap: Any = None
         self._context: Any = None
         self._channels: dict[str, Any] = {}
         self._slot: ViewFrame | None = None
@@ -117,47 +167,77 @@ class LiveView:
         return None if self._server is None else int(self._server.port)
 
     def start(self) -> None:
-        fox = self._fox
-        from foxglove import channels as ch
-
         # the context must outlive start(): dropping its Python object detaches the channels
-        context = self._context = fox.Context()
-        try:
-            self._server = fox.start_server(
-                name="robotapp", host=self.config.host, port=self.config.port, context=context
-            )
-        except Exception as exc:  # the SDK's FoxgloveError: the port taken, a bad address
-            raise OSError(
-                f"live view: cannot serve on {self.config.host}:{self.config.port} ([view] host, "
-                f"port): {exc}"
-            ) from None
-        self._channels = {
-            "/view": ch.CompressedImageChannel("/view", context=context),
-            "/depth": ch.CompressedImageChannel("/depth", context=context),
-            "/depth/annotations": ch.ImageAnnotationsChannel("/depth/annotations", context=context),
-            "/map": ch.SceneUpdateChannel("/map", context=context),
-            "/tf": ch.FrameTransformsChannel("/tf", context=context),
-            "/guidance": ch.LogChannel("/guidance", context=context),
-        }
+        context = self._context = self._fox.Context()
+        self._channels = _channels(context)
+        if self.config.live:
+            try:
+                self._server = self._fox.start_server(
+                    name="robotapp",
+                    host=self.config.host,
+                    port=self.config.port,
+                    context=context,
+                )
+            except Exception as exc:  # the SDK's FoxgloveError: the port taken, a bad address
+                self._close_channels()
+                raise OSError(
+                    f"live view: cannot serve on {self.config.host}:{self.config.port} "
+                    f"([view] host, port): {exc}"
+                ) from None
+        if self.config.mcap:
+            from robotapp.view.mcap_file import McapFile
+
+            try:
+                self._mcap = McapFile(self.config.mcap, context, self.metadata)
+            except Exception:
+                self._close_channels()
+                self._stop_server()
+                raise
         self._thread = threading.Thread(target=self._run, name="live-view", daemon=True)
         self._thread.start()
-        log.info("live view: ws://%s:%d (Foxglove)", self.config.host, self.port)
+        if self._server is not None:
+            log.info("live view: ws://%s:%d (Foxglove)", self.config.host, self.port)
+        if self._mcap is not None:
+            log.info("live view: recording to %s (MCAP)", self._mcap.path)
 
     def offer(self, view: ViewFrame) -> None:
-        """Make ``view`` the next frame to publish (replacing one not yet taken)."""
+        """Make ``view`` the next frame to publish (replacing one not yet taken; when
+        ``lossless``, after the view's thread has taken the one before)."""
         with self._cond:
+            if self.lossless:
+                while self._slot is not None and not self._stop and self._alive():
+                    self._cond.wait(0.5)
             self._slot = view
             self.offered += 1
-            self._cond.notify()
+            self._cond.notify_all()
+
+    def _alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
 
     def stop(self, timeout: float = 2.0) -> None:
+        """End the thread, close the channels, finish the MCAP file, stop the server."""
         with self._cond:
             self._stop = True
-            self._cond.notify()
+            self._cond.notify_all()
         if self._thread is not None:
             self._thread.join(timeout)
+            if self._thread.is_alive():
+                log.error("live view: the publishing thread did not end in %.1f s", timeout)
+        self._close_channels()
+        if self._mcap is not None:
+            mcap, self._mcap = self._mcap, None
+            try:
+                self.mcap_written = mcap.close()
+            except Exception as exc:
+                log.error("%s", exc)
+        self._stop_server()
+
+    def _close_channels(self) -> None:
         for channel in self._channels.values():
             channel.close()
+        self._channels = {}
+
+    def _stop_server(self) -> None:
         if self._server is not None:
             self._server.stop()
             self._server = None
@@ -165,24 +245,25 @@ class LiveView:
     # -- the publishing thread ---------------------------------------------------------
     def _run(self) -> None:
         period = 1.0 / self.config.rate_hz
-        next_at = 0.0
+        next_stamp = -math.inf  # the rate limit's grid, on the frames' own time
+        last_stamp = -math.inf
         while True:
             with self._cond:
                 while self._slot is None and not self._stop:
                     self._cond.wait()
-                if self._stop:
-                    return
-            wait = next_at - time.monotonic()
-            if wait > 0:  # rate limit: the newest frame when the period is over
-                with self._cond:
-                    self._cond.wait_for(lambda: self._stop, timeout=wait)
-                    if self._stop:
-                        return
-            with self._cond:
+                if self._stop and (self._slot is None or not self.lossless):
+                    return  # lossless: the frame offered last is still taken
                 view, self._slot = self._slot, None
-            if view is None:
+                self._cond.notify_all()  # a lossless offer() waits for the empty slot
+            stamp = float(view.frame.stamp)
+            if last_stamp <= stamp < next_stamp:
+                self.skipped += 1
                 continue
-            next_at = time.monotonic() + period
+            # one frame per period on average: the grid moves on by a period, or restarts
+            # at this frame after a gap (or a stamp that went back)
+            on_grid = last_stamp <= stamp < next_stamp + period
+            next_stamp = next_stamp + period if on_grid else stamp + period
+            last_stamp = stamp
             try:
                 self.publish(view)
                 self.published += 1
@@ -191,42 +272,46 @@ class LiveView:
                 if self.errors <= 3:
                     log.exception("live view: frame %d not published", view.frame.seq)
 
+    def _stamp(self, m: Any, view: ViewFrame) -> tuple[Any, int]:
+        """The frame's capture time as a Timestamp and as epoch nanoseconds."""
+        stamp = float(view.frame.stamp)
+        if self.epoch_offset is None:
+            self.epoch_offset = time.time() - stamp
+        ns = max(0, round((stamp + self.epoch_offset) * 1e9))
+        return m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000), ns
+
     def publish(self, view: ViewFrame) -> None:
-        """Publish one frame on every topic somebody subscribed to."""
+        """Publish one frame on every topic that has a sink (a subscriber, the file)."""
         m = self._fox.messages
-        now = time.time()
-        stamp = m.Timestamp.from_epoch_secs(now)
-        ns = int(now * 1e9)
+        stamp, ns = self._stamp(m, view)
         c = self._channels
-        if c["/view"].has_sinks():
-            image = draw_view(view, self.guidance, self.navigation, self.style)
-            c["/view"].log(
-                m.CompressedImage(
-                    timestamp=stamp, frame_id="view", data=_jpeg(image), format="jpeg"
-                ),
-                log_time=ns,
-            )
+        frame = view.frame
+        if c["/tf"].has_sinks():
+            c["/tf"].log(frame_transforms(m, frame, stamp), log_time=ns)
+        if c["/depth/camera_info"].has_sinks():
+            calibration = camera_calibration(m, frame.intrinsics, stamp)
+            c["/depth/camera_info"].log(calibration, log_time=ns)
+        if c["/depth/raw"].has_sinks():
+            raw = raw_depth(m, frame, stamp)
+            if raw is not None:
+                c["/depth/raw"].log(raw, log_time=ns)
         if c["/depth"].has_sinks():
             lo, hi = self.style.depth_range_m
-            jet = jet_encode(np.asarray(view.frame.depth), mode="fixed", min_m=lo, max_m=hi)
+            jet = jet_encode(np.asarray(frame.depth), mode="fixed", min_m=lo, max_m=hi)
             c["/depth"].log(
                 m.CompressedImage(
-                    timestamp=stamp, frame_id="depth", data=_jpeg(jet), format="jpeg"
+                    timestamp=stamp, frame_id=OPTICAL_FRAME, data=_jpeg(jet), format="jpeg"
                 ),
                 log_time=ns,
             )
         if c["/depth/annotations"].has_sinks():
             c["/depth/annotations"].log(self._annotations(m, view, stamp), log_time=ns)
-        pose = view.frame.odom
-        if c["/tf"].has_sinks():
-            tf = m.FrameTransform(
-                timestamp=stamp,
-                parent_frame_id="odom",
-                child_frame_id="base_link",
-                translation=m.Vector3(x=pose.x, y=pose.y, z=0.0),
-                rotation=_yaw_quaternion(m, pose.yaw),
+        if c["/view"].has_sinks():
+            image = draw_view(view, self.guidance, self.navigation, self.style)
+            c["/view"].log(
+                m.CompressedImage(timestamp=stamp, frame_id="", data=_jpeg(image), format="jpeg"),
+                log_time=ns,
             )
-            c["/tf"].log(m.FrameTransforms(transforms=[tf]), log_time=ns)
         if c["/map"].has_sinks():
             c["/map"].log(self._scene(m, view, stamp), log_time=ns)
         for text in self._guidance_lines(view):
@@ -291,7 +376,7 @@ class LiveView:
         pose = view.frame.odom
         return m.SceneEntity(
             timestamp=stamp,
-            frame_id="odom",
+            frame_id=ODOM_FRAME,
             id="robot",
             cylinders=[
                 m.CylinderPrimitive(
@@ -332,7 +417,7 @@ class LiveView:
             entities.append(
                 m.SceneEntity(
                     timestamp=stamp,
-                    frame_id="odom",
+                    frame_id=ODOM_FRAME,
                     id=f"route/{name}",
                     lines=[
                         m.LinePrimitive(
@@ -383,7 +468,7 @@ class LiveView:
             entities.append(
                 m.SceneEntity(
                     timestamp=stamp,
-                    frame_id="odom",
+                    frame_id=ODOM_FRAME,
                     id=f"track/{t.track_id}",
                     lifetime=m.Duration(sec=0, nsec=500_000_000),
                     spheres=[
