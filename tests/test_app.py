@@ -228,11 +228,11 @@ def test_the_status_line_shows_a_live_cameras_link_and_a_real_bases(
 
 
 # -- what perception found over the run ----------------------------------------------------
-def person(track_id: int, cls: str) -> TrackedPerson:
+def person(track_id: int, cls: str, matched: bool = True) -> TrackedPerson:
     probs = np.full(len(CLASSES), 0.02)
     probs[CLASSES.index(cls)] = 0.9
     return TrackedPerson(
-        track_id, (2.0, 0.0), np.eye(2), (0.0, 0.0), np.eye(2), probs, 2, True, False
+        track_id, (2.0, 0.0), np.eye(2), (0.0, 0.0), np.eye(2), probs, 2, matched, False
     )
 
 
@@ -260,6 +260,11 @@ def test_people_seen_counts_the_tracks_that_lasted_by_their_final_class() -> Non
     assert seen.summary() == "seen 3 (2 pedestrian, walker)"  # the new track 3 counts anew
     seen.update(estimate(1.1))
     assert seen.counts() == {"walker": 1, "pedestrian": 2} and not seen._active
+    # a track that coasts on after its person left drifts to background: counted as it was
+    for k in range(20):
+        seen.update(estimate(2 + k / 10, person(5, "crutches" if k < 12 else "background", k < 12)))
+    seen.update(estimate(4.0))
+    assert seen.summary() == "seen 4 (2 pedestrian, crutches, walker)"
 
 
 def test_the_dry_run_of_the_built_in_sample_says_who_was_seen(

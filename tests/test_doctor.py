@@ -70,7 +70,8 @@ def test_a_model_file_that_is_missing_stops_at_the_config(
     code, lines, err = doctor(capsys, "--config", DRY_RUN, "--set", f"perception.model={missing}")
     assert code == 2
     assert lines[0].startswith("FAIL config: ") and str(missing) in lines[0]
-    assert f'[perception] model = "{missing}" names a file that does not exist' in err
+    assert f'[perception] model = "{missing}" names a file that does not exist' in lines[0]
+    assert str(missing) not in err  # the failure is said once, on its FAIL line
 
 
 def test_a_model_file_that_cannot_be_loaded_fails_naming_it(
@@ -98,7 +99,7 @@ def test_an_unreachable_robotino_fails_with_a_hint(
     capsys: pytest.CaptureFixture[str], small_recording: Path
 ) -> None:
     assert "robotino_rest" in factory.BASES
-    code, lines, _ = doctor(
+    code, lines, err = doctor(
         capsys,
         "--config",
         DRY_RUN,
@@ -118,6 +119,7 @@ def test_an_unreachable_robotino_fails_with_a_hint(
     assert base_line.startswith("FAIL base (robotino_rest): Robotino REST at http://127.0.0.1:9")
     assert "refused" in base_line
     assert "-> check [base] url, that the Robotino is switched on" in base_line
+    assert "refused" not in err  # said once: the driver's own warnings are held back
 
 
 def test_a_camera_that_cannot_open_fails_with_a_hint(

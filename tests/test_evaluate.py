@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -88,8 +89,19 @@ def test_evaluate_refuses_bad_input(tmp_path: Path, model: Path) -> None:
     assert missing.returncode == 2 and "no such" in missing.stderr
     scene = tmp_path / "scene.toml"
     scene.write_text(SCENE)
-    no_model = run_robotapp("evaluate", str(scene), "--json", str(tmp_path / "x.json"))
-    assert no_model.returncode == 2 and "model" in no_model.stderr
+    gone = tmp_path / "gone.onnx"
+    no_model = run_robotapp(
+        "evaluate", str(scene), "--model", str(gone), "--json", str(tmp_path / "x.json")
+    )
+    assert no_model.returncode == 2 and f"--model {gone}: no such file" in no_model.stderr
+
+
+def test_evaluate_takes_the_shipped_model_by_default() -> None:
+    from robotapp.cli.evaluate import _perception
+    from robotapp.resources import SHIPPED_MODEL
+
+    chosen = _perception(argparse.Namespace(model=None, config=None))
+    assert chosen is not None and chosen[0].model == str(SHIPPED_MODEL)
 
 
 def test_oracle_hypotheses_score_perfectly() -> None:

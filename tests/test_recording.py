@@ -318,41 +318,60 @@ def _tree_bytes(root: Path) -> dict[str, bytes]:
 def test_sample_is_generated_once_and_deterministic(sample_dir: Path, tmp_path: Path) -> None:
     assert sample_dir.name == f"sample-recording-{sample.SAMPLE_VERSION}"
     assert sample.ensure_sample_recording(sample_dir.parent) == sample_dir  # cached
+    # a cache holding the old sample (v1, the numpy cylinder) gets the new one beside it
+    old = tmp_path / "cache-b" / "sample-recording-v1"
+    _write(old, frames=2)
     again = sample.ensure_sample_recording(tmp_path / "cache-b")
+    assert again != old and sample.SAMPLE_VERSION != "v1"
     assert _tree_bytes(again) == _tree_bytes(sample_dir)
+    assert len(RecordingReader(old)) == 2  # left alone
     assert not [p for p in (tmp_path / "cache-b").iterdir() if p.name.endswith(".tmp")]
 
 
-def test_sample_frames_show_the_walking_person(sample_dir: Path) -> None:
+def test_sample_frames_show_the_walker_and_the_pedestrian(sample_dir: Path) -> None:
+    """The simulated world's corridor: a walker user comes up to the robot, a pedestrian
+    walks into the view and away; the world's ground truth in every frame."""
+    from robotapp.tools.datasets.recording_dataset import RecordingDataset, truth_from_json
+
     reader = RecordingReader(sample_dir)
     meta = reader.meta
     assert meta.intrinsics == Intrinsics.kinect2_qhd()
     assert meta.mount == CameraMount(z=1.0, pitch=0.0)
-    assert meta.fps == 15.0
-    assert len(reader) == meta.frame_count == 90
-    intr = meta.intrinsics
-    row = round(intr.cy)  # the camera's height, 1 m: the person's middle
-    centre = []
+    assert meta.fps == 15.0 and sample.SAMPLE_VERSION in meta.source
+    assert len(reader) == meta.frame_count == sample.SAMPLE_FRAMES == 90
+    walker_x, pedestrian_seen = [], []
     for entry in reader:
         depth = reader.load_depth(entry)
-        assert depth_problem(depth, intr) is None
+        assert depth_problem(depth, meta.intrinsics) is None
         assert entry.odom == Pose2D()
-        assert not depth[:, :100].any() and not depth[:, -100:].any()
+        assert not depth[:, :100].any() and not depth[:, -100:].any()  # no depth at the edges
         valid = depth[depth > 0]
         assert valid.min() >= 0.5 and valid.max() <= 8.0
-        (person,) = entry.truth["people"]
-        assert person["id"] == 1 and person["class"] == "pedestrian"
-        x, y = person["world"]
-        u = round(intr.cx - intr.fx * y / x)  # the person's centre column
-        seen = float(np.median(depth[row - 2 : row + 3, u - 2 : u + 3]))
-        assert seen == pytest.approx(x - sample.PERSON_RADIUS, abs=0.1)
-        centre.append(float(depth[row, round(intr.cx)]))
-    assert reader[0].truth["people"][0]["world"] == [6.0, 0.5]
-    assert reader[89].truth["people"][0]["world"] == [2.0, 0.0]
-    # the image centre sees the far wall (beyond range: no reading) until the person walks in
-    assert centre[0] == 0.0
-    assert centre[-1] == pytest.approx(1.8, abs=0.05)
-    assert len(set(centre)) > 10
+        robot, people = truth_from_json(entry.truth)
+        assert robot == Pose2D() and [(p.id, p.cls) for p in people] == [
+            (1, "walker"),
+            (2, "pedestrian"),
+        ]
+        for person in people:
+            if person.visible_box is None or person.visible_fraction < 0.9:
+                continue
+            x0, y0, x1, y1 = person.visible_box
+            if x0 <= 100 or x1 >= 859:
+                continue  # cut by an edge band: the box holds the background too
+            seen = depth[y0 : y1 + 1, x0 : x1 + 1]
+            seen = seen[seen > 0]
+            # much of the box is the person, at the body's depth (the rest: the background)
+            assert np.mean(np.abs(seen - person.camera[2]) < 0.3) > 0.3
+            if person.cls == "walker":  # its frame, ahead of the body
+                assert person.camera[2] - 0.6 < np.percentile(seen, 5) < person.camera[2] - 0.2
+        walker, pedestrian = people
+        assert walker.in_fov and walker.visible_fraction == 1.0
+        walker_x.append(walker.world[0])
+        pedestrian_seen.append(pedestrian.visible_box is not None)
+    assert walker_x[0] == 6.0 and 2.0 < walker_x[-1] < 2.5
+    assert np.all(np.diff(walker_x) < 0)  # coming up all the time
+    assert not pedestrian_seen[0] and all(pedestrian_seen[20:])  # walks into the view
+    assert len(RecordingDataset(sample_dir)) == 90  # the datasets' reader takes it
 
 
 def test_default_cache_dir_order(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

@@ -115,8 +115,8 @@ def test_bad_scenarios_exit_2_naming_the_key(
 
 
 def test_dataset_synth_splits_and_is_the_same_with_workers(tmp_path: Path) -> None:
-    one = synth_dataset(tmp_path / "one", frames=24, seed=3, workers=1, frames_per_scene=4)
-    two = synth_dataset(tmp_path / "two", frames=24, seed=3, workers=2, frames_per_scene=4)
+    one = synth_dataset(tmp_path / "one", 24, 3, workers=1, frames_per_scene=4, fmt="mobilityaids")
+    two = synth_dataset(tmp_path / "two", 24, 3, workers=2, frames_per_scene=4, fmt="mobilityaids")
     assert one["splits"] == two["splits"]
     assert digest(tmp_path / "one") == digest(tmp_path / "two")
     splits = one["splits"]

@@ -1,2 +1,2 @@
 """Festo Robotino bases: the REST API driver and the I/O-board serial driver
-(../shared/specs/robotino.md; docs/hardware.md)."""
+(docs/robotino.md; docs/hardware.md)."""

@@ -1,7 +1,7 @@
 """A fake Robotino I/O board on a pseudo-terminal, for tests and dry runs.
 
 ``FakeBoard().start()`` opens a pty (os.openpty) and serves the protocol of
-../shared/specs/robotino.md section 2 on its master side in a thread; ``path`` is the
+docs/robotino.md (section 3) on its master side in a thread; ``path`` is the
 slave device the driver opens with pyserial. The board:
 
 - answers one frame per received frame that asks for something (GET_* tags), with

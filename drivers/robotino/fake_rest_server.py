@@ -1,7 +1,7 @@
 """A fake Robotino REST server on loopback, for tests and dry runs without a robot.
 
 A real HTTP/1.1 server (``http.server.ThreadingHTTPServer``, keep-alive) speaking the
-endpoints of ../shared/specs/robotino.md section 1 that the driver uses:
+endpoints of docs/robotino.md (section 1) that the driver uses:
 
 - ``POST`` (or ``PUT``) ``/data/omnidrive?sid=NAME``, body ``[vx, vy, omega]``: the new
   command; answered ``{}``; a body that is not three finite numbers gets 400;

@@ -1,4 +1,4 @@
-"""Robotino omnidrive kinematics and odometry (../shared/specs/robotino.md section 3).
+"""Robotino omnidrive kinematics and odometry (docs/robotino.md, section 4).
 
 Three wheels at distance rb from the centre, radius rw, gear ratio ``gear``;
 k = 60 gear / (2 pi rw) motor rpm per m/s (about 5093 for a Robotino 3/4).

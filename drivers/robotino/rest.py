@@ -1,6 +1,6 @@
 """RobotinoRestBase: a Festo Robotino 3/4 driven over its REST API (robot software V4+).
 
-Endpoints (../shared/specs/robotino.md section 1): ``POST /data/omnidrive?sid=SID`` with
+Endpoints (docs/robotino.md, section 1): ``POST /data/omnidrive?sid=SID`` with
 ``[vx, vy, omega]`` (m/s, m/s, rad/s, body frame); ``GET /data/odometry`` ->
 ``[x, y, rot, vx, vy, omega, seq]`` (the pose in the odometry frame, rot -> yaw; the
 velocity is taken as the measured body velocity); ``GET /data/bumper`` ->
@@ -183,8 +183,7 @@ class RobotinoRestBase(MobileBase):
                 await self.close()
                 raise DriverError(
                     f"Robotino REST at {self.config.url} did not answer within "
-                    f"{self.config.open_timeout_s:g} s ({reason}); check base.url and that "
-                    "the robot is on and reachable"
+                    f"{self.config.open_timeout_s:g} s ({reason})"
                 )
             await asyncio.sleep(0.005)
 

@@ -1,6 +1,6 @@
 """``[base] kind = "robotino_rest"``: the options of the Robotino REST driver.
 
-Timing contract (../shared/specs/robotino.md section 1): the robot stops when no
+Timing contract (docs/robotino.md, section 2): the robot stops when no
 ``/data/omnidrive`` command arrives for 200 ms. The driver therefore posts a command
 at least every ``command_period_s`` (resending the governor's last one when the
 governor is late), but never keeps a non-zero command alive for more than

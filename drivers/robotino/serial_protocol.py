@@ -1,6 +1,6 @@
 """The Robotino 3/4 I/O board's serial protocol: frames, tags, typed payloads (no I/O).
 
-Facts from ../shared/specs/robotino.md section 2.
+The facts are in docs/robotino.md, section 3.
 
 Frame on the wire::
 
@@ -32,7 +32,7 @@ from typing import NamedTuple
 START = 0xAA
 ESCAPE = 0x55
 ESCAPE_XOR = 0x20
-MAX_BODY = 128  # a body we send is shorter than this (spec: "keep a frame's body under 128")
+MAX_BODY = 128  # a body we send is shorter than this (docs/robotino.md, section 3)
 MAX_RECEIVED_BODY = 1024  # a longer announced body is garbage, not a frame
 
 
@@ -45,7 +45,7 @@ class ForbiddenTagError(ProtocolError):
 
 
 class TagId(enum.IntEnum):
-    """Tag ids (spec section 2). PC -> board first, then board -> PC."""
+    """Tag ids (docs/robotino.md, section 3). PC -> board first, then board -> PC."""
 
     GET_HW_VERSION = 1
     GET_SW_VERSION = 3
@@ -68,7 +68,7 @@ class TagId(enum.IntEnum):
     ERROR = 252
 
 
-#: Power, reset and bootloader tags: never sent to the board (spec section 2).
+#: Power, reset and bootloader tags: never sent to the board (docs/robotino.md, section 3).
 FORBIDDEN_TAGS: frozenset[int] = frozenset({40, 45, 48, 49, 59, 60, 73, 76})
 
 #: The requests (tags without payload that ask the board for an answer).

@@ -1,6 +1,7 @@
 """``robotapp evaluate INPUT... --json OUT``: score the pipeline on labelled data as the
 paper does (detector MAP, framework MAP raw / KF / KF+HMM, CLEAR MOT), optionally with a
-report (robotapp/tools/evaluation/)."""
+report (robotapp/tools/evaluation/). The detector is ``--model``, else ``[perception]
+model`` of ``--config``, else the shipped model (robotapp.resources.SHIPPED_MODEL)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from robotapp.cli.common import (
     open_sources,
     proposals_config,
 )
+from robotapp.resources import SHIPPED_MODEL
 
 if TYPE_CHECKING:
     from robotapp.perception.pipeline import ProposalPipelineConfig
@@ -27,7 +29,17 @@ NAME = "evaluate"
 
 
 def add_parser(subparsers: Subparsers) -> None:
-    parser = subparsers.add_parser(NAME, help="score the pipeline on labelled data, as the paper")
+    parser = subparsers.add_parser(
+        NAME,
+        help="score the pipeline on labelled data, as the paper",
+        description="Run the perception pipeline and the tracker on labelled data "
+        "(recordings with ground truth, folders above them, MobilityAids folders, or "
+        "scenario files, rendered first) and score them the way the paper (ECMR 2017, "
+        "Vasquez et al.) reports: detector AP per class and MAP, the framework MAP and "
+        "recall raw / +KF / +KF+HMM, MAP by distance, the confusion matrix and CLEAR MOT. "
+        "Writes the result as JSON and, with --report, report.md with plots beside the "
+        "paper's figures (docs/evaluation.md).",
+    )
     parser.add_argument(
         "inputs",
         nargs="+",
@@ -35,7 +47,13 @@ def add_parser(subparsers: Subparsers) -> None:
         help="recordings with ground truth (or folders above them), MobilityAids folders "
         "or scenarios",
     )
-    parser.add_argument("--model", default=None, metavar="FILE", help="ONNX detector")
+    parser.add_argument(
+        "--model",
+        default=None,
+        metavar="FILE",
+        help="ONNX detector (default: [perception] model of --config, else the shipped "
+        "models/detector.onnx)",
+    )
     parser.add_argument(
         "--config",
         default=None,
@@ -129,8 +147,9 @@ def run(args: argparse.Namespace) -> int:
 def _perception(
     args: argparse.Namespace,
 ) -> tuple[ProposalPipelineConfig, TrackerConfig | None] | None:
-    """The pipeline's options (of ``--config``, with ``--model``) and the tracking options
-    of ``--config``; None (the error printed) without a detector model."""
+    """The pipeline's options (of ``--config``, with ``--model``; the shipped model when
+    neither names one) and the tracking options of ``--config``; None (the error printed)
+    when the model file is missing."""
     from robotapp.perception.pipeline import ProposalPipelineConfig
 
     options = ProposalPipelineConfig(model="")
@@ -142,14 +161,15 @@ def _perception(
         options = config.perception.options
         tracking_base = config.tracking
     if args.model:
-        options = dataclasses.replace(options, model=str(Path(args.model).resolve()))
-    if not options.model or not Path(options.model).is_file():
-        fail(
-            "a detector model is needed (--model FILE, or [perception] "
-            f"model in --config); got {options.model!r}"
-        )
+        model, where = str(Path(args.model).resolve()), f"--model {args.model}"
+    elif options.model:
+        model, where = options.model, f"[perception] model of {args.config}"
+    else:
+        model, where = str(SHIPPED_MODEL), "the shipped model"
+    if not Path(model).is_file():
+        fail(f"{where}: no such file ({model}); give a detector model with --model FILE")
         return None
-    return options, tracking_base
+    return dataclasses.replace(options, model=model), tracking_base
 
 
 def _print_summary(

@@ -1,6 +1,10 @@
 """``robotapp run --config FILE [--set SECTION.KEY=VALUE ...]``: the robot app, with the
 drivers the configuration names, until it stops (exit 0), fails (1) or the configuration
-or scenario is wrong (2)."""
+or scenario is wrong (2). ``robotapp run FILE`` is the same.
+
+The configuration argument of ``run``, ``check-config`` and ``doctor`` is defined here
+(:func:`add_config_argument`, :func:`config_argument`): the documented form is
+``--config FILE``; a positional ``FILE`` is accepted by all three as well."""
 
 from __future__ import annotations
 
@@ -10,21 +14,66 @@ import logging
 from typing import TYPE_CHECKING
 
 from robotapp.cli import common
-from robotapp.cli.common import EXIT_FAILURE, EXIT_USAGE, Subparsers, add_config_args, fail
+from robotapp.cli.common import EXIT_FAILURE, EXIT_USAGE, Subparsers, add_overrides, fail
 
 if TYPE_CHECKING:
     from robotapp.runtime.config import AppConfig
 
 NAME = "run"
 
+DESCRIPTION = (
+    "Run the robot app: the camera, base and speaker the configuration names, the "
+    "perception worker, the behaviour and the motion governor, until it is stopped "
+    "(SIGTERM, SIGINT, the end of a recording or [service] max_runtime_s). Exit status 0 "
+    "on a clean stop, 1 on a runtime failure, 2 for a configuration error. Use "
+    "'robotapp check-config --config FILE' to see every option."
+)
+
+
+def add_config_argument(parser: argparse.ArgumentParser) -> None:
+    """The configuration file, ``--config FILE`` or (the same) a positional ``FILE``, and
+    ``--set``; :func:`config_argument` gives the one named."""
+    parser.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="configuration file (TOML), e.g. config/dry-run.toml",
+    )
+    parser.add_argument(
+        "config_file",
+        nargs="?",
+        default=None,
+        metavar="FILE",
+        help="the same as --config FILE (either form may be used)",
+    )
+    add_overrides(parser)
+
+
+def config_argument(args: argparse.Namespace) -> str | None:
+    """The configuration named by ``--config FILE`` or ``FILE``; None (the error printed)
+    when there is none, or two different ones."""
+    given = [name for name in (args.config, args.config_file) if name]
+    if not given:
+        fail("a configuration file is needed: --config FILE (e.g. config/dry-run.toml)")
+        return None
+    if len(given) == 2 and given[0] != given[1]:
+        fail(f"two configuration files given ({given[0]} and {given[1]}): give one")
+        return None
+    return given[0]
+
 
 def add_parser(subparsers: Subparsers) -> None:
-    parser = subparsers.add_parser(NAME, help="run the robot app (drivers from the configuration)")
-    add_config_args(parser, positional=False)
+    parser = subparsers.add_parser(
+        NAME, help="run the robot app (drivers from the configuration)", description=DESCRIPTION
+    )
+    add_config_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    config = common.load(args.config, args.overrides)
+    path = config_argument(args)
+    if path is None:
+        return EXIT_USAGE
+    config = common.load(path, args.overrides)
     if config is None:
         return EXIT_USAGE
     return run_app(config)

@@ -16,7 +16,15 @@ NAME = "simulate"
 
 def add_parser(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
-        NAME, help="run the app closed loop in a scenario's simulated world (virtual time)"
+        NAME,
+        help="run the app closed loop in a scenario's simulated world (virtual time)",
+        description="Run the whole app in the simulated world of a scenario "
+        "(docs/scenario-format.md): the simulated camera renders what the robot sees from "
+        "wherever the app's own velocity commands have driven it, and people react (those "
+        "with then = 'follow_robot' follow it). Runs on virtual time, as fast as the "
+        "computation allows and repeatable exactly, unless --realtime. The configuration "
+        "is the built-in sim unless --config; each event prints as a line unless --quiet "
+        "(docs/simulation.md).",
     )
     parser.add_argument(
         "scenario",

@@ -12,8 +12,18 @@ NAME = "synth"
 
 
 def add_parser(subparsers: Subparsers) -> None:
-    parser = subparsers.add_parser(NAME, help="render a scenario open loop into a recording")
-    parser.add_argument("scenario", metavar="SCENARIO", help="scenario file (TOML)")
+    parser = subparsers.add_parser(
+        NAME,
+        help="render a scenario open loop into a recording",
+        description="Render a scenario (docs/scenario-format.md) open loop, frame by "
+        "frame, into a new folder: the project's recording format with the ground truth in "
+        "every frame (docs/recording-format.md), or the MobilityAids dataset layout. The "
+        "robot follows the scenario's [robot] path; follow_robot people stay where they "
+        "are. Prints the frames per second; a bad scenario exits 2 naming the key.",
+    )
+    parser.add_argument(
+        "scenario", metavar="SCENARIO", help="scenario file (TOML, docs/scenario-format.md)"
+    )
     parser.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (new)")
     parser.add_argument(
         "--format",

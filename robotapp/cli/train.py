@@ -122,7 +122,9 @@ def run(args: argparse.Namespace) -> int:
         from robotapp.tools.train.data import TrainDataError
         from robotapp.tools.train.trainer import train
     except ImportError as exc:
-        return fail(f"training needs torch ({exc}); install the extra: pip install 'robotapp[train]'")
+        return fail(
+            f"training needs torch ({exc}); install the extra: pip install 'robotapp[train]'"
+        )
     from robotapp.tools.progress import Progress
 
     setup_logging("INFO")

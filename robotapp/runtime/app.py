@@ -18,21 +18,26 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import signal
 import sys
 import threading
 import time
-from collections.abc import Awaitable, Coroutine
+from collections import Counter
+from collections.abc import Awaitable, Coroutine, Iterable
 from typing import Any
 
+import numpy as np
+
 from robotapp.behaviors.behavior import Behavior
+from robotapp.common.classes import PERSON_CLASSES
 from robotapp.common.types import DepthFrame, Pose2D
 from robotapp.drivers.base import MobileBase
 from robotapp.drivers.camera import DepthCamera
 from robotapp.drivers.clock import Clock, VirtualClock
 from robotapp.drivers.errors import DriverError
 from robotapp.drivers.speaker import Speaker
-from robotapp.perception.types import PeopleEstimate, PerceptionPipeline
+from robotapp.perception.types import PeopleEstimate, PerceptionPipeline, TrackedPerson
 from robotapp.runtime import loops
 from robotapp.runtime.build import build_behavior, build_devices, build_pipeline, make_clock
 from robotapp.runtime.config import AppConfig
@@ -46,6 +51,79 @@ log = logging.getLogger("robotapp")
 
 #: Prompts waiting to be spoken; when the speaker falls this far behind, the oldest is dropped.
 SPEECH_QUEUE_SIZE = 8
+
+
+class PeopleSeen:
+    """The people perception found over a run, for the summary: the tracks reported in the
+    estimates for at least ``min_s`` seconds (first to last stamp; shorter ones are
+    blips), each by its final class: the most probable person class of its belief when a
+    detection last updated it (a track that coasts on after the person has gone drifts
+    towards background before it is deleted; that is not what it was seen as).
+
+    Per estimate (:meth:`update`, on the loop): one dict operation per person reported. A
+    track that is no longer reported (deleted, or the tracker was reset) is counted by its
+    final class and forgotten, so memory stays bounded however long the run.
+    """
+
+    def __init__(self, min_s: float = 1.0) -> None:
+        self.min_s = min_s
+        self.finished: Counter[str] = Counter()  # tracks gone that lasted, by final class
+        self._active: dict[int, tuple[float, float, TrackedPerson]] = {}  # first, last stamp
+        self._stamp = -math.inf  # of the latest estimate
+
+    def update(self, estimate: PeopleEstimate) -> None:
+        previous, current = self._active, {}
+        stamp = estimate.stamp
+        if stamp < self._stamp:  # a replay that starts over: the tracker starts over too
+            self._finish(previous.values())
+            previous = {}
+        self._stamp = stamp
+        for person in estimate.people:
+            entry = previous.pop(person.track_id, None)
+            if entry is None:
+                current[person.track_id] = (stamp, stamp, person)
+            else:  # keep the belief of the last matched frame
+                current[person.track_id] = (
+                    entry[0],
+                    stamp,
+                    person if person.is_matched else entry[2],
+                )
+        if previous:  # no longer reported
+            self._finish(previous.values())
+        self._active = current
+
+    def _finish(self, tracks: Iterable[tuple[float, float, TrackedPerson]]) -> None:
+        for first, last, person in tracks:
+            if last - first >= self.min_s:
+                self.finished[_person_class(person)] += 1
+
+    def counts(self) -> Counter[str]:
+        """Tracks that lasted, by their final class (those still reported included)."""
+        counts = Counter(self.finished)
+        for first, last, person in self._active.values():
+            if last - first >= self.min_s:
+                counts[_person_class(person)] += 1
+        return counts
+
+    def summary(self) -> str:
+        """``seen 0``, ``seen 1 (walker)``, ``seen 3 (2 pedestrian, walker)``: most
+        frequent class first, ties in the class list's order."""
+        counts = self.counts()
+        total = sum(counts.values())
+        if not total:
+            return "seen 0"
+        order = sorted(counts, key=lambda c: (-counts[c], _class_rank(c)))
+        classes = ", ".join(c if counts[c] == 1 else f"{counts[c]} {c}" for c in order)
+        return f"seen {total} ({classes})"
+
+
+def _person_class(person: TrackedPerson) -> str:
+    """The most probable of the person classes (index 0 of the belief is background)."""
+    return PERSON_CLASSES[int(np.argmax(person.class_probs[1:]))]
+
+
+def _class_rank(cls: str) -> int:
+    return PERSON_CLASSES.index(cls)
 
 
 class App:
@@ -88,6 +166,7 @@ class App:
         self.speech: asyncio.Queue[str] = asyncio.Queue(SPEECH_QUEUE_SIZE)
         self.estimate_ready = asyncio.Event()
         self.latest_estimate: PeopleEstimate | None = None
+        self.people_seen = PeopleSeen()
         self.behavior_state = ""
         self.camera_state = "starting"
         self.frames = 0
@@ -238,6 +317,7 @@ class App:
     def _on_estimate(self, estimate: PeopleEstimate) -> None:
         self.latest_estimate = estimate
         self.estimates += 1
+        self.people_seen.update(estimate)
         self.governor.perception_updated(estimate.stamp)
         self.estimate_ready.set()
 
@@ -261,7 +341,9 @@ class App:
         return True, ""
 
     def status_line(self) -> str:
-        """A one-line summary for STATUS= and the log."""
+        """A one-line summary for STATUS= and the log. ``people N, seen M (classes)``: N
+        people in the latest estimate, M tracks that lasted over the run
+        (:class:`PeopleSeen`)."""
         stats = self.worker.stats
         people = len(self.latest_estimate.people) if self.latest_estimate else 0
         device = self.camera.status_text  # a live camera's own link (kinect2)
@@ -271,7 +353,8 @@ class App:
             f"camera {self.camera_state}{device}: {self.frames} frames, "
             f"{self.mailbox.dropped} dropped, "
             f"{self.bad_frames} bad | perception {stats.processed} done, "
-            f"{stats.mean_latency_s * 1e3:.1f} ms, {stats.errors} errors | people {people} | "
+            f"{stats.mean_latency_s * 1e3:.1f} ms, {stats.errors} errors | "
+            f"people {people}, {self.people_seen.summary()} | "
             f"motion {self.governor.reason}, {self.governor.sent} commands, "
             f"{self.governor.errors} errors | said {self.spoken}"
             + (f" | base {base_link}" if base_link is not None else "")

@@ -29,9 +29,7 @@ error). Driver logs (warnings and worse) go to stderr.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
-import logging
 import math
 import sys
 import time
@@ -49,7 +47,7 @@ from robotapp.drivers.camera import DepthCamera
 from robotapp.drivers.clock import Clock, MonotonicClock
 from robotapp.drivers.errors import DriverError
 from robotapp.drivers.speaker import Speaker
-from robotapp.runtime.config import AppConfig, ConfigError, load_config
+from robotapp.runtime.config import AppConfig
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
@@ -60,7 +58,8 @@ TEST_PHRASE = "Robot check. Speech works."
 CLOSE_TIMEOUT_S = 3.0
 
 GENERIC_FIX = (
-    "check its section in the configuration (robotapp check-config FILE shows every option)"
+    "check its section in the configuration (robotapp check-config --config FILE shows every "
+    "option)"
 )
 
 CAMERA_FIX = {
@@ -425,29 +424,3 @@ def run_doctor(
         file=stream,
     )
     return EXIT_FAILURE if failed else EXIT_OK
-
-
-def doctor_main(args: argparse.Namespace) -> int:
-    """``robotapp doctor``: the arguments of robotapp.cli's ``doctor`` subcommand."""
-    if not (args.timeout > 0 and math.isfinite(args.timeout)):
-        print(
-            f"robotapp: error: --timeout must be > 0 seconds, got {args.timeout}", file=sys.stderr
-        )
-        return EXIT_USAGE
-    try:
-        config = load_config(args.config, args.overrides)
-    except ConfigError as exc:
-        print(f"robotapp: configuration error: {exc}", file=sys.stderr)
-        print(
-            f"FAIL config: {exc} -> fix the file; robotapp check-config FILE shows every "
-            "option with its documentation",
-            flush=True,
-        )
-        return EXIT_USAGE
-    logging.basicConfig(
-        stream=sys.stderr,
-        level=logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-        force=True,
-    )
-    return run_doctor(config, timeout_s=args.timeout, quiet_speech=args.quiet_speech)

@@ -1,4 +1,4 @@
-"""People and open-loop robot motion over time (../shared/specs/scenario.md).
+"""People and open-loop robot motion over time (docs/scenario-format.md).
 
 Everything here is deterministic: the only randomness is drawn from the
 scenario's ``seed`` and the person's id (:func:`person_variant`).
@@ -43,7 +43,7 @@ the person is removed (they took the stairs or the elevator). Turning in place
 alone is not driving (a robot turning to face the person does not release them).
 If the robot never drives, follow_robot is "stay".
 With ``open_loop=True`` (``robotapp synth``) follow_robot is always "stay", as the
-spec asks, even when the scenario's robot drives its open-loop path.
+format says, even when the scenario's robot drives its open-loop path.
 
 ``gait_phase`` = (distance walked / stride) mod 1, stride = 0.6 height_m (0.75 of
 a leg length of 0.8 height); for wheelchairs it is the wheel-rotation phase by

@@ -1,11 +1,11 @@
-"""Reading and validating scenario files (TOML, ../shared/specs/scenario.md).
+"""Reading and validating scenario files (TOML, docs/scenario-format.md).
 
 :func:`load_scenario` reads a file, :func:`parse_scenario` validates already-parsed
 TOML; both return a :class:`~robotapp.world.spec.Scenario` or raise
 :class:`ScenarioError`, whose message names the file, the key path
 (``people[2].class``, ``sensor.fx``), the bad value and what is allowed.
 
-Rules, beyond the defaults of the spec:
+Rules, beyond the defaults (all in docs/scenario-format.md):
 
 - Unknown keys are an error, at the top level and in every table and array of
   tables; ``name``, ``duration_s`` are required, as are ``from``/``to`` of a wall,

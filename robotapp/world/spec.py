@@ -1,4 +1,4 @@
-"""The simulated world as data: what a scenario file (../shared/specs/scenario.md)
+"""The simulated world as data: what a scenario file (docs/scenario-format.md)
 describes, and what the world hands the renderer and the ground truth each frame.
 
 Parsing and validating a scenario file is :mod:`robotapp.world.scenario`; people's

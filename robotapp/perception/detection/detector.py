@@ -210,8 +210,8 @@ def decide(
     +-4 strides are mostly such boxes, so with background voting the majority of a
     well-seen person's proposals is background (measured: most people missed). The
     score threshold on the winning proposal, not the vote, rejects non-people.
-    (``../shared/specs/perception.md`` reads the argmax as over all scores; the paper
-    is followed.)
+    (Reading the argmax as over all six scores, background included, is what
+    ``background_votes`` does; the default follows the paper.)
 
     ROIs with segment -1 (dense sliding window) are each their own candidate: kept
     if their argmax over all six classes is not background and its score >=

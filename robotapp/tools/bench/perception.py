@@ -18,7 +18,7 @@ from their true positions plus 5 cm noise, one in five missed each frame, so mat
 unmatched-in-view and hidden tracks all occur), on a rendered frame's depth image,
 median over 100 frames after 20 of warm-up.
 
-JSON keys (docs/bench.md): ``proposals_ms.median``, ``proposals_ms.p95``,
+JSON keys (docs/perception.md, ``robotapp bench``): ``proposals_ms.median``, ``proposals_ms.p95``,
 ``rois_per_frame.proposals``, ``rois_per_frame.dsw``, ``detector_ms.proposals.median``,
 ``detector_ms.dsw.median``, ``onnx_ms.rois_450``, ``tracker_ms.people_50``,
 ``dsw_speedup`` (DSW detector time / proposal detector time, same model, same run),

@@ -5,12 +5,15 @@ Scene i (:func:`~robotapp.tools.datasets.random_scenes.random_scenario`) has
 exactly ``frames``) and goes to the split :func:`~robotapp.tools.datasets.random_scenes.split_of`
 gives it. Output, by ``fmt``:
 
+- ``"recording"`` (the default): one project recording per scene,
+  ``out/<split>/<scene name>/``, with the full ground truth (track ids, amodal boxes,
+  visible fractions, world positions); each split folder is what ``robotapp train
+  --data``, ``robotapp estimate-params --data`` (which needs the world ground truth
+  for its transition and noise models) and ``robotapp evaluate`` take;
 - ``"mobilityaids"``: one MobilityAids layout under ``out`` (``Images_Depth/``,
   ``Annotations_DepthJet/``, ``odometry_TestSet2/``, ``camera_calibration.txt``)
-  with ``ImageSets/train.txt``, ``val.txt``, ``test.txt``; frame names
-  ``seq_<1.5e9 + 1000 i + t>``, unique across scenes;
-- ``"recording"``: one project recording per scene, ``out/<split>/<scene name>/``,
-  with the full ground truth (track ids, amodal boxes, visible fractions).
+  with ``ImageSets/train.txt``, ``val.txt``, ``test.txt`` (read with ``--data out
+  --image-set train``); frame names ``seq_<1.5e9 + 1000 i + t>``, unique across scenes.
 
 Plus ``out/dataset.json``: seed, counts per split and class, and the command's
 parameters. Scenes render in ``workers`` processes (spawned, not forked: open3d
@@ -90,7 +93,7 @@ def synth_dataset(
     seed: int,
     workers: int = 1,
     frames_per_scene: int = 10,
-    fmt: str = "mobilityaids",
+    fmt: str = "recording",
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, object]:
     """Render ``frames`` frames of random scenes into ``out``; returns the manifest."""

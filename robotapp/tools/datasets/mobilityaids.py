@@ -1,6 +1,6 @@
 """The MobilityAids dataset (Vasquez et al. 2017) on disk: reader and writer.
 
-Layout under one root folder (``shared/specs/mobilityaids-dataset.md``); the
+Layout under one root folder (as the dataset is published); the
 reader needs only the depth images, one annotation folder and the calibration::
 
     camera_calibration.txt          fx, fy, cx, cy as "key = value" lines

@@ -213,8 +213,8 @@ class RecordingDataset:
 
     Opening reads the recording (RecordingError, a ValueError naming the file, for
     a bad one) and validates every frame's truth: a frame without ``truth``, or
-    with a truth of another shape (such as the built-in sample's), raises
-    DatasetError naming ``frames.jsonl``, the frame and the key. People without a
+    with a truth of another shape, raises DatasetError naming ``frames.jsonl``, the
+    frame and the key (the built-in sample, :mod:`robotapp.world.sample`, is read). People without a
     visible box, and those whose visible fraction is below
     ``min_visible_fraction``, get no annotation. Frames are named after their PNG
     (``000042``); ``stamp`` is seconds since the recording started, ``odom`` the

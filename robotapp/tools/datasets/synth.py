@@ -4,7 +4,7 @@ Frame k is at scenario time t_k = k / fps for k = 0 .. round(duration_s * fps) -
 The robot follows the scenario's open-loop ``[robot] path``
 (:func:`~robotapp.world.motion.robot_pose_open_loop`); people move as
 :class:`~robotapp.world.motion.PeopleMotion` says (``follow_robot`` = ``stay``, as the
-spec asks of open-loop runs); :class:`~robotapp.world.render.DepthRenderer` renders.
+scenario format says of open-loop runs); :class:`~robotapp.world.render.DepthRenderer` renders.
 The frames go to a sink: the project's recording format with the ground truth in
 each frame's ``truth`` (:func:`~robotapp.tools.datasets.recording_dataset.truth_to_json`),
 or the MobilityAids layout.

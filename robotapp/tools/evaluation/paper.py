@@ -1,6 +1,6 @@
 """The paper's own figures (Vasquez et al., ECMR 2017), for the reports to put beside ours.
 
-Source: docs/specs perception.md, "The paper's figures". The paper measured on its own
+Source: the paper's tables and figures (ECMR 2017, Vasquez et al.). It measured on its own
 hospital dataset (MobilityAids Test set 1 for the detector, Test set 2 for the
 framework) on a GTX TITAN X GPU; ours come from whatever data the result names.
 
