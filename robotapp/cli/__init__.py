@@ -12,6 +12,8 @@
 - ``estimate-params``: estimate the tracker's parameters (HMM, KF noise) from labelled data.
 - ``train``: train the Fast R-CNN detector and export it to ONNX (extra 'train': torch).
 - ``view``: draw what the robot sees and decides, frame by frame, into a video (extra 'view').
+- ``detect RECORDING --out RESULTS.jsonl``: offline perception, one JSON line per frame.
+- ``import SOURCE -o RECORDING``: a ROS bag or a folder of depth images into a recording.
 - ``dataset synth``: random simulated scenes into train/val/test splits.
 - ``--version``: the version.
 
@@ -35,9 +37,11 @@ from robotapp.cli import (
     check_config,
     config,
     dataset,
+    detect,
     doctor,
     estimate_params,
     evaluate,
+    import_cmd,
     run,
     simulate,
     synth,
@@ -59,6 +63,8 @@ COMMANDS = (
     estimate_params,
     train,
     view,
+    detect,
+    import_cmd,
     dataset,
 )
 _BY_NAME = {command.NAME: command for command in COMMANDS}
