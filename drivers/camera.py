@@ -14,8 +14,14 @@ camera checks the depth again.
 Optional capabilities, declared here with their defaults so the composition never probes
 for them: :attr:`nominal_fps` (the rate the source delivers at, if it knows),
 :meth:`set_odometry_source` (a live camera stamps each frame with the base's latest
-odometry; sources whose frames carry their own ignore it) and :attr:`status_text` (a
-device's own link state for ``STATUS=``, None when there is nothing to say).
+odometry; sources whose frames carry their own ignore it), :attr:`status_text` (a
+device's own link state for ``STATUS=``, None when there is nothing to say) and
+:meth:`frame_truth` (the ground truth of a frame it delivered, for a source that knows it:
+the simulated world).
+
+Options every camera kind shares: :class:`CameraRecordConfig`, the base of each kind's
+config dataclass (``[camera] record``, ``record_min_free_mb``: the app records every frame
+the camera delivered, robotapp/runtime/recorder.py, docs/recording-format.md).
 """
 
 from __future__ import annotations
@@ -25,11 +31,35 @@ import logging
 from collections import Counter
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from robotapp.common.limited_log import LimitedLogger
+from robotapp.common.options import option
 from robotapp.common.types import DepthFrame, Pose2D, depth_problem
 
 log = logging.getLogger("robotapp.camera")
+
+
+@dataclass
+class CameraRecordConfig:
+    """The ``[camera]`` options of every kind (each kind's config dataclass inherits them):
+    recording every frame the camera delivered (robotapp/runtime/recorder.py)."""
+
+    record: str = option(
+        "",
+        "folder to record every frame the camera delivers into (docs/recording-format.md): "
+        "each run writes a new subfolder named by its UTC start time (YYYYMMDDTHHMMSSZ), with "
+        "the odometry, the velocity command in force and, in the simulated world, the ground "
+        "truth of each frame; empty = no recording",
+        path="out",
+    )
+    record_min_free_mb: float = option(
+        500.0,
+        "recording stops (once, with a warning and an event; the robot runs on) when the disk "
+        "of 'record' has less than this many MB (10^6 bytes) free: checked before the first "
+        "frame and every second while recording",
+        min=0.0,
+    )
 
 
 @dataclass
@@ -97,6 +127,13 @@ class DepthCamera(abc.ABC):
     def status_text(self) -> str | None:
         """The device's link state when it has something to report (e.g. "reconnecting"),
         or None."""
+        return None
+
+    def frame_truth(self, frame: DepthFrame) -> Any:
+        """The ground truth of ``frame``, one this camera delivered last (called right after
+        it was yielded), as a JSON-ready object in the recording format's ``truth`` form
+        (docs/recording-format.md), or None: a camera that does not know it (every real
+        device). Cheap: it runs on the event loop."""
         return None
 
     async def __aenter__(self) -> DepthCamera:

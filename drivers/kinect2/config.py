@@ -7,13 +7,14 @@ from dataclasses import dataclass
 
 from robotapp.common.options import option
 from robotapp.common.types import CameraMount
+from robotapp.drivers.camera import CameraRecordConfig
 
 PIPELINES = ("auto", "cuda", "opencl", "opengl", "cpu")
 OUTPUTS = ("qhd", "sd")
 
 
 @dataclass
-class Kinect2CameraConfig:
+class Kinect2CameraConfig(CameraRecordConfig):
     """``[camera] kind = "kinect2"``: a Kinect v2 through libfreenect2 (docs/hardware.md)."""
 
     serial: str = option("", "serial number of the Kinect v2 to open (empty = the first one found)")

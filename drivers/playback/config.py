@@ -5,10 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from robotapp.common.options import option
+from robotapp.drivers.camera import CameraRecordConfig
 
 
 @dataclass
-class PlaybackCameraConfig:
+class PlaybackCameraConfig(CameraRecordConfig):
     path: str = option(
         "",
         "recording folder in the project's format (docs/recording-format.md); empty = the "

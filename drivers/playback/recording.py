@@ -3,8 +3,9 @@
 Layout (documented in full in ``docs/recording-format.md``)::
 
     recording.json      format, version, fps, intrinsics, camera mount, depth scale,
-                        source, frame_count
-    frames.jsonl        one JSON object per frame: index, stamp, depth, odom [, truth]
+                        source, frame_count [, app_t0, and what the writer adds]
+    frames.jsonl        one JSON object per frame: index, stamp, depth, odom [, truth,
+                        and what the writer adds: the app's recorder adds command, source_stamp]
     depth/000000.png    16-bit single-channel PNG, millimetres, 0 = no reading
 
 :class:`RecordingWriter` writes one, :class:`RecordingReader` reads one. Every
@@ -15,11 +16,13 @@ in :mod:`robotapp.drivers.playback.depth_png`.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import json
 import logging
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -82,7 +85,9 @@ class RecordingMeta:
     counts; fps gives the period used between a loop's last and first frame).
     ``depth_scale_m`` is metres per PNG unit. ``frame_count`` is what the writer
     wrote when it closed (0 if it was interrupted); the reader trusts
-    ``frames.jsonl``.
+    ``frames.jsonl``. ``app_t0`` (optional, None when absent): where the stamps sit on the
+    clock of the app's event log that ran alongside (docs/recording-format.md): the frame
+    stamped ``s`` was taken at event time ``t = s + app_t0``.
     """
 
     fps: float
@@ -92,10 +97,11 @@ class RecordingMeta:
     source: str = ""
     frame_count: int = 0
     version: int = FORMAT_VERSION
+    app_t0: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         i, m = self.intrinsics, self.mount
-        return {
+        obj: dict[str, Any] = {
             "format": FORMAT_NAME,
             "version": self.version,
             "fps": self.fps,
@@ -112,6 +118,9 @@ class RecordingMeta:
             "source": self.source,
             "frame_count": self.frame_count,
         }
+        if self.app_t0 is not None:
+            obj["app_t0"] = self.app_t0
+        return obj
 
     @classmethod
     def from_json(cls, obj: Any, path: Path | str) -> RecordingMeta:
@@ -150,7 +159,8 @@ class RecordingMeta:
         frame_count = obj.get("frame_count", 0)
         if isinstance(frame_count, bool) or not isinstance(frame_count, int) or frame_count < 0:
             raise fail(f"'frame_count' is {frame_count!r}, expected an integer >= 0")
-        return cls(fps, intrinsics, mount, scale, source, frame_count, version)
+        app_t0 = None if obj.get("app_t0") is None else _number(obj, "app_t0", fail)
+        return cls(fps, intrinsics, mount, scale, source, frame_count, version, app_t0)
 
 
 _MOUNT_KEYS = ("x", "y", "z", "roll", "pitch", "yaw")
@@ -293,10 +303,16 @@ class RecordingWriter:
 
     The folder is created if needed and must not already hold a recording. Each
     :meth:`write` stores the PNG, then appends and flushes the frame's line of
-    ``frames.jsonl``, so a process that dies mid-recording leaves a readable
-    recording of the frames written so far. ``recording.json`` is written when
-    the writer opens and rewritten (atomically) with ``frame_count`` on
-    :meth:`close`. Not thread-safe: one writer per thread.
+    ``frames.jsonl``, so a process that dies mid-recording (killed, a full disk) leaves a
+    readable recording of the frames written so far: a line is only ever written after its
+    PNG is complete, and a line cut short is the last one, which readers ignore.
+    ``recording.json`` is written when the writer opens and rewritten (atomically: a
+    temporary file renamed over it) with ``frame_count`` on :meth:`close`.
+
+    ``app_t0`` is stored as ``recording.json``'s ``app_t0`` (:class:`RecordingMeta`);
+    ``info`` holds more keys for ``recording.json`` (JSON-serialisable, none of the
+    format's own keys), :meth:`close` may add to them. Not thread-safe: one writer per
+    thread.
     """
 
     def __init__(
@@ -306,11 +322,23 @@ class RecordingWriter:
         mount: CameraMount,
         fps: float,
         source: str = "",
+        *,
+        app_t0: float | None = None,
+        info: Mapping[str, Any] | None = None,
     ) -> None:
         if not (math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be a positive number, got {fps!r}")
+        if app_t0 is not None and not math.isfinite(app_t0):
+            raise ValueError(f"app_t0 must be a finite number, got {app_t0!r}")
         self.path = Path(path)
-        self.meta = RecordingMeta(fps=float(fps), intrinsics=intrinsics, mount=mount, source=source)
+        self.meta = RecordingMeta(
+            fps=float(fps),
+            intrinsics=intrinsics,
+            mount=mount,
+            source=source,
+            app_t0=None if app_t0 is None else float(app_t0),
+        )
+        self._info = _extra_keys(info, self.meta.to_json().keys() | {"app_t0"}, "info")
         if (self.path / META_FILE).exists() or (self.path / FRAMES_FILE).exists():
             raise RecordingError("already holds a recording; not overwriting it", path=self.path)
         (self.path / DEPTH_DIR).mkdir(parents=True, exist_ok=True)
@@ -330,6 +358,7 @@ class RecordingWriter:
         stamp: float,
         odom: Pose2D | None = None,
         truth: Any = None,
+        extra: Mapping[str, Any] | None = None,
     ) -> FrameEntry:
         """Append one frame and return its entry.
 
@@ -338,8 +367,11 @@ class RecordingWriter:
         :func:`encode_depth_mm`). ``stamp`` is seconds since the recording
         started, never earlier than the previous frame's. ``odom`` defaults to the
         origin. ``truth``, if not None, is stored under the line's ``truth`` key; it
-        must be JSON-serialisable with finite numbers. Raises ValueError (bad
-        arguments, closed writer) or RecordingError (the PNG could not be written).
+        must be JSON-serialisable with finite numbers. ``extra``: more keys for the line
+        (JSON-serialisable, finite numbers, none of the format's own keys). Raises
+        ValueError (bad arguments, closed writer), RecordingError (the PNG could not be
+        written) or OSError (the line could not be written). Nothing of a frame that
+        raised is in ``frames.jsonl`` except, after an OSError, possibly a line cut short.
         """
         if self._frames.closed:
             raise ValueError("the recording writer is closed")
@@ -362,6 +394,7 @@ class RecordingWriter:
         line: dict[str, Any] = {"index": self._count, "stamp": stamp, "depth": name, "odom": pose}
         if truth is not None:
             line["truth"] = truth
+        line.update(_extra_keys(extra, _LINE_KEYS, "extra"))
         text = json.dumps(line, allow_nan=False, separators=(",", ":")) + "\n"
         write_depth_png(self.path / name, encode_depth_mm(depth))
         self._frames.write(text)
@@ -371,20 +404,26 @@ class RecordingWriter:
         self._last_stamp = stamp
         return entry
 
-    def close(self) -> None:
+    def close(self, info: Mapping[str, Any] | None = None, fps: float | None = None) -> None:
         """Finish the recording: close ``frames.jsonl`` and rewrite ``recording.json``
-        with the frame count. Idempotent."""
+        with the frame count, ``info``'s keys added to the writer's (a summary) and, when
+        given, ``fps`` in place of the nominal rate the writer opened with. Idempotent: a
+        second call does nothing. An OSError (a full disk) leaves the previous
+        ``recording.json`` in place and no temporary file."""
         if self._frames.closed:
             return
-        self._frames.close()
-        self.meta = RecordingMeta(
-            fps=self.meta.fps,
-            intrinsics=self.meta.intrinsics,
-            mount=self.meta.mount,
-            source=self.meta.source,
-            frame_count=self._count,
-        )
-        self._write_meta()
+        self._info.update(_extra_keys(info, self.meta.to_json().keys() | {"app_t0"}, "info"))
+        if fps is not None and not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be a positive number, got {fps!r}")
+        try:
+            self._frames.close()
+        finally:
+            self.meta = dataclasses.replace(
+                self.meta,
+                fps=float(fps) if fps is not None else self.meta.fps,
+                frame_count=self._count,
+            )
+            self._write_meta()
 
     def __enter__(self) -> RecordingWriter:
         return self
@@ -395,8 +434,28 @@ class RecordingWriter:
     def _write_meta(self) -> None:
         target = self.path / META_FILE
         tmp = target.with_name(META_FILE + ".tmp")
-        tmp.write_text(json.dumps(self.meta.to_json(), indent=2) + "\n", encoding="utf-8")
-        os.replace(tmp, target)
+        text = json.dumps({**self.meta.to_json(), **self._info}, indent=2, allow_nan=False)
+        try:
+            tmp.write_text(text + "\n", encoding="utf-8")
+            os.replace(tmp, target)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise
+
+
+#: the keys of a frames.jsonl line the format defines (RecordingWriter.write's ``extra``
+#: may not use them)
+_LINE_KEYS = frozenset({"index", "stamp", "depth", "odom", "truth"})
+
+
+def _extra_keys(extra: Mapping[str, Any] | None, reserved: Any, what: str) -> dict[str, Any]:
+    """``extra`` as a dict; ValueError for a key the format defines."""
+    extra = dict(extra or {})
+    taken = sorted(k for k in extra if k in reserved)
+    if taken:
+        raise ValueError(f"{what} may not set the format's own keys {taken}")
+    return extra
 
 
 # -- helpers ------------------------------------------------------------------------------------

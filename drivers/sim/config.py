@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 from robotapp.common.options import option
 from robotapp.common.types import Pose2D
+from robotapp.drivers.camera import CameraRecordConfig
 
 
 @dataclass
@@ -65,7 +66,7 @@ class SimWorldBaseConfig(BaseLimitsConfig):
 
 
 @dataclass
-class SimCameraConfig:
+class SimCameraConfig(CameraRecordConfig):
     """``[camera] kind = "sim"``: the depth camera of the closed-loop world."""
 
     scenario: str = option(

@@ -12,7 +12,8 @@ repeats exactly. The scenario's own ``[robot] path`` (an open-loop drive for
 ``robotapp synth``) is ignored here: the app drives.
 
 The stream ends after ``duration_s``; the ground truth of every rendered frame
-is kept in :attr:`SimWorld.truth` for evaluation.
+is kept in :attr:`SimWorld.truth` for evaluation, and the camera gives each frame's
+(:meth:`SimCamera.frame_truth`, the recorder's ``truth``).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import asyncio
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from robotapp.common.types import DepthFrame, Pose2D
 from robotapp.drivers.camera import DepthCamera
@@ -30,6 +32,7 @@ from robotapp.drivers.sim.config import BaseLimitsConfig
 from robotapp.drivers.sim.kinematic_base import KinematicBase
 from robotapp.world.motion import PeopleMotion
 from robotapp.world.render import DepthRenderer
+from robotapp.world.sample import truth_json
 from robotapp.world.scenario import load_scenario
 from robotapp.world.spec import PersonTruth, Scenario
 
@@ -64,6 +67,17 @@ class SimCamera(DepthCamera):
     def nominal_fps(self) -> float:
         """The frame rate of the scenario (frames per second of simulated time)."""
         return float(self.world.scenario.fps)
+
+    def frame_truth(self, frame: DepthFrame) -> Any:
+        """The ground truth of a frame this camera rendered (by its ``seq``), in the
+        recording format's ``truth`` form (the robot's true pose, every person), or None
+        for a frame it no longer knows. The newest frames are looked up first."""
+        for truth in reversed(self.world.truth):
+            if truth.seq == frame.seq:
+                return truth_json(truth.robot, list(truth.people))
+            if truth.seq < frame.seq:
+                break
+        return None
 
     async def start(self) -> None:
         self._stopped.clear()

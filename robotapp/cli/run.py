@@ -1,6 +1,8 @@
-"""``robotapp run --config FILE [--set SECTION.KEY=VALUE ...]``: the robot app, with the
-drivers the configuration names, until it stops (exit 0), fails (1) or the configuration
-or scenario is wrong (2). ``robotapp run FILE`` is the same.
+"""``robotapp run --config FILE [--set SECTION.KEY=VALUE ...] [--record DIR]``: the robot
+app, with the drivers the configuration names, until it stops (exit 0), fails (1) or the
+configuration or scenario is wrong (2). ``robotapp run FILE`` is the same; ``--record DIR``
+is ``--set camera.record=DIR`` (every frame the camera delivered, recorded into a new
+subfolder of DIR: robotapp/runtime/recorder.py).
 
 The configuration argument of ``run``, ``check-config`` and ``doctor`` is defined here
 (:func:`add_config_argument`, :func:`config_argument`): the documented form is
@@ -11,6 +13,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import logging
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from robotapp.cli import common
@@ -67,13 +70,33 @@ def add_parser(subparsers: Subparsers) -> None:
         NAME, help="run the robot app (drivers from the configuration)", description=DESCRIPTION
     )
     add_config_argument(parser)
+    add_record_argument(parser)
+
+
+def add_record_argument(parser: argparse.ArgumentParser) -> None:
+    """``--record DIR`` (``run``, ``simulate``): :func:`record_override` makes it the
+    ``--set camera.record=DIR`` it stands for."""
+    parser.add_argument(
+        "--record",
+        default=None,
+        metavar="DIR",
+        help="record every frame the camera delivers, with odometry, the velocity command and "
+        "(simulated) ground truth, into a new subfolder of DIR named by the UTC start time "
+        "(same as --set camera.record=DIR; docs/recording-format.md)",
+    )
+
+
+def record_override(args: argparse.Namespace) -> list[str]:
+    """``["camera.record=/abs/DIR"]`` for ``--record DIR`` (after the --set options, so it
+    wins), else nothing."""
+    return [f"camera.record={Path(args.record).resolve()}"] if args.record else []
 
 
 def run(args: argparse.Namespace) -> int:
     path = config_argument(args)
     if path is None:
         return EXIT_USAGE
-    config = common.load(path, args.overrides)
+    config = common.load(path, [*args.overrides, *record_override(args)])
     if config is None:
         return EXIT_USAGE
     return run_app(config)

@@ -1,5 +1,6 @@
 """``robotapp simulate SCENARIO``: the app closed loop in a scenario's simulated world, on
-virtual time (``--realtime``: the real clock), with config/sim.toml unless ``--config``."""
+virtual time (``--realtime``: the real clock), with config/sim.toml unless ``--config``;
+``--record DIR`` records every rendered frame with its ground truth (as ``robotapp run``)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import time
 from pathlib import Path
 
 from robotapp.cli.common import EXIT_USAGE, Subparsers, add_overrides, load, scenario_path
-from robotapp.cli.run import run_app
+from robotapp.cli.run import add_record_argument, record_override, run_app
 from robotapp.resources import CONFIG_DIR
 
 NAME = "simulate"
@@ -54,6 +55,7 @@ def add_parser(subparsers: Subparsers) -> None:
         help="record the operator view of the run, every frame (same as --set view.video=...; "
         "docs/view.md)",
     )
+    add_record_argument(parser)
     parser.add_argument(
         "--quiet", action="store_true", help="do not print each event as a readable line"
     )
@@ -71,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
         overrides.append(f"view.video={Path(args.video).resolve()}")
     if not args.quiet:
         overrides.append("logging.echo_events=true")
+    overrides += record_override(args)
     config = load(config_path, overrides)
     if config is None:
         return EXIT_USAGE

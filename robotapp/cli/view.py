@@ -39,8 +39,9 @@ def add_parser(subparsers: Subparsers) -> None:
         type=float,
         default=0.0,
         metavar="S",
-        help="move the frames this many seconds later against the events (default 0: the "
-        "first frame at the 'started' event)",
+        help="move the frames this many seconds later against the events (default 0: a "
+        "recording the app made lines up by its app_t0, any other puts its first frame at "
+        "the 'started' event)",
     )
     parser.add_argument(
         "--config",

@@ -3,9 +3,12 @@
 camera task -> latest-frame mailbox (old frames dropped, counted) -> perception worker
 thread -> estimate delivery -> behaviour (on the loop, per estimate) -> motion governor
 (the only writer to the base, fixed rate) -> base. Prompts go through a bounded speech
-queue to the speaker. A service task pings the systemd watchdog only while the
-perception worker and the governor are alive, and sends STATUS=. The parts are built in
-:mod:`robotapp.runtime.build`; the tasks are :mod:`robotapp.runtime.loops`.
+queue to the speaker. With ``[camera] record``, every frame the camera delivered also goes
+to the recorder's bounded queue and its writer thread (:mod:`robotapp.runtime.recorder`),
+which never holds the loop and whose failures never stop the run. A service task pings
+the systemd watchdog only while the perception worker and the governor are alive, and
+sends STATUS=. The parts are built in :mod:`robotapp.runtime.build`; the tasks are
+:mod:`robotapp.runtime.loops`.
 
 Shutdown (SIGTERM, SIGINT, the source ending, ``max_runtime_s``, or a failure):
 zero velocity first, STOPPING=1, then tasks are cancelled and drivers closed,
@@ -39,7 +42,13 @@ from robotapp.drivers.errors import DriverError
 from robotapp.drivers.speaker import Speaker
 from robotapp.perception.types import PeopleEstimate, PerceptionPipeline, TrackedPerson
 from robotapp.runtime import loops
-from robotapp.runtime.build import build_behavior, build_devices, build_pipeline, make_clock
+from robotapp.runtime.build import (
+    build_behavior,
+    build_devices,
+    build_pipeline,
+    build_recorder,
+    make_clock,
+)
 from robotapp.runtime.config import AppConfig
 from robotapp.runtime.events import EventLog, wall_clock
 from robotapp.runtime.governor import MotionGovernor
@@ -163,6 +172,9 @@ class App:
             pipeline or build_pipeline(config), self.mailbox, self.delivery.hand_over
         )
         self.view = OperatorView(config, self.clock, self.events)
+        self.recorder = build_recorder(config, self.events)
+        if self.recorder is not None and isinstance(self.clock, VirtualClock):
+            self.clock.add_busy_check(self.recorder.behind)  # virtual time waits for it
         self.speech: asyncio.Queue[str] = asyncio.Queue(SPEECH_QUEUE_SIZE)
         self.estimate_ready = asyncio.Event()
         self.latest_estimate: PeopleEstimate | None = None
@@ -210,6 +222,8 @@ class App:
                 advancer.cancel()
             return 1
         self.camera_state = "ok"
+        if self.recorder is not None:
+            self.recorder.start(loop, self.camera.nominal_fps)
         if self.view.start(self.camera.nominal_fps):
             self.worker.observers.append(self.view.observe)
         self.worker.start()
@@ -270,7 +284,10 @@ class App:
         await asyncio.wait([*tasks, *pending], timeout=self._left(deadline, 0.4))
         self.mailbox.close()
         await self.bounded(self.camera.stop(), self._left(deadline, 0.3), "camera.stop")
-        stopped = await asyncio.to_thread(self.worker.stop, self._left(deadline, 0.4))
+        stopped, _ = await asyncio.gather(  # the worker thread and the recorder's together
+            asyncio.to_thread(self.worker.stop, self._left(deadline, 0.4)),
+            self._close_recorder(deadline),
+        )
         if not stopped:
             log.error("perception worker did not stop in time (left behind: daemon thread)")
         await self.view.stop()
@@ -280,6 +297,16 @@ class App:
         self.events.emit("stopped", exit_code=self.exit_code, summary=self.status_line())
         self.events.close()
         self.notifier.close()
+
+    async def _close_recorder(self, deadline: float) -> None:
+        """Let the recorder write what is waiting and its summary (bounded; it never fails
+        the shutdown)."""
+        if self.recorder is None:
+            return
+        try:
+            await self.recorder.close(self._left(deadline, 0.6), self.stop_reason)
+        except Exception as exc:
+            log.error("closing the recorder failed: %s", exc)
 
     async def _close_drivers(self, deadline: float | None = None) -> None:
         if deadline is None:
@@ -343,7 +370,9 @@ class App:
     def status_line(self) -> str:
         """A one-line summary for STATUS= and the log. ``people N, seen M (classes)``: N
         people in the latest estimate, M tracks that lasted over the run
-        (:class:`PeopleSeen`)."""
+        (:class:`PeopleSeen`); with ``[camera] record``, ``recording N frames, M dropped``
+        (frames written, frames the recorder had to drop; ``recording stopped (why)`` once
+        low disk space or a write error stopped it)."""
         stats = self.worker.stats
         people = len(self.latest_estimate.people) if self.latest_estimate else 0
         device = self.camera.status_text  # a live camera's own link (kinect2)
@@ -357,5 +386,6 @@ class App:
             f"people {people}, {self.people_seen.summary()} | "
             f"motion {self.governor.reason}, {self.governor.sent} commands, "
             f"{self.governor.errors} errors | said {self.spoken}"
+            + (f" | {self.recorder.status_segment()}" if self.recorder is not None else "")
             + (f" | base {base_link}" if base_link is not None else "")
         )

@@ -9,18 +9,21 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from pathlib import Path
 from typing import Any
 
 from robotapp.behaviors.behavior import Behavior
 from robotapp.behaviors.registry import BEHAVIORS
 from robotapp.drivers import factory
 from robotapp.drivers.base import MobileBase
-from robotapp.drivers.camera import DepthCamera
+from robotapp.drivers.camera import CameraRecordConfig, DepthCamera
 from robotapp.drivers.clock import Clock, MonotonicClock, VirtualClock
 from robotapp.drivers.speaker import Speaker
 from robotapp.perception.registry import PIPELINES
 from robotapp.perception.types import PerceptionPipeline
 from robotapp.runtime.config import AppConfig
+from robotapp.runtime.events import EventLog
+from robotapp.runtime.recorder import FrameRecorder
 
 log = logging.getLogger("robotapp")
 
@@ -76,3 +79,21 @@ def build_pipeline(config: AppConfig) -> PerceptionPipeline:
 def build_behavior(config: AppConfig) -> Behavior:
     """The ``[guidance]`` behaviour, given the ``[navigation]`` options."""
     return BEHAVIORS[config.guidance.kind].build(config.guidance.options, config.navigation)
+
+
+def build_recorder(config: AppConfig, events: EventLog) -> FrameRecorder | None:
+    """The recorder of ``[camera] record`` (every camera kind has the option), or None when
+    it is empty. Its ``source``: the camera's kind and options, and the config file."""
+    options = config.camera.options
+    if not options.record:
+        return None
+    shared = {f.name for f in dataclasses.fields(CameraRecordConfig)}
+    settings = ", ".join(
+        f"{f.name} = {getattr(options, f.name)!r}"
+        for f in dataclasses.fields(options)
+        if f.name not in shared
+    )
+    source = (
+        f"robotapp: [camera] kind = {config.camera.kind!r} ({settings}), config {config.source}"
+    )
+    return FrameRecorder(Path(options.record), options.record_min_free_mb, events, source=source)

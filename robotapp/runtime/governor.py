@@ -134,6 +134,12 @@ class MotionGovernor:
         self.overruns = 0
         self._task: asyncio.Task[None] | None = None
 
+    @property
+    def last_sent(self) -> Velocity:
+        """The command in force: the last one the base took (zero before the first, after a
+        driver error stopped the motors, and after shutdown)."""
+        return self._last_sent
+
     # -- inputs -----------------------------------------------------------------
     def request(self, velocity: Velocity) -> None:
         """The behaviour's wish for the next commands (kept until it is renewed or times out)."""

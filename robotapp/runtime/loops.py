@@ -1,7 +1,8 @@
 """The tasks of one run, each a loop on the event loop (the App starts and cancels them).
 
 - :func:`camera_loop`: frames into the latest-frame mailbox (the camera interface has
-  checked each one); a failing camera is restarted with backoff, never ends the run.
+  checked each one), and to the recorder when recording (it only queues them); a failing
+  camera is restarted with backoff, never ends the run.
 - :func:`behavior_loop`: for each new estimate, the behaviour's Decision: its velocity to
   the governor, its events to the event log, its prompts to the speech queue.
 - :func:`speech_loop`: prompts to the speaker, one at a time; a failing speaker is logged.
@@ -18,20 +19,27 @@ from robotapp.common.limited_log import LimitedLogger
 from robotapp.drivers.errors import DriverError
 
 if TYPE_CHECKING:
+    from robotapp.common.types import DepthFrame
     from robotapp.runtime.app import App
+    from robotapp.runtime.recorder import FrameRecorder
 
 log = logging.getLogger("robotapp")
 
 
 async def camera_loop(app: App) -> None:
-    """Frames into the mailbox until the source ends; a camera failure restarts the camera
+    """Frames into the mailbox (and each to the recorder, with the command in force and the
+    camera's ground truth) until the source ends; a camera failure restarts the camera
     after min(0.5 s 2^(n-1), camera_retry_max_s) for its n-th failure in a row."""
     failures = 0
+    recorder = app.recorder
+    record_failures = LimitedLogger(log, first=3)
     while True:
         try:
             async for frame in app.camera:
                 app.mailbox.put(frame)
                 app.frames += 1
+                if recorder is not None:
+                    _record(app, recorder, frame, record_failures)
                 failures = 0
                 app.camera_state = "ok"
             app.request_stop("camera stream ended")
@@ -54,6 +62,15 @@ async def camera_loop(app: App) -> None:
                 await app.camera.start()
             except Exception as start_exc:
                 log.error("camera restart failed: %s", start_exc)
+
+
+def _record(app: App, recorder: FrameRecorder, frame: DepthFrame, failures: LimitedLogger) -> None:
+    """Hand one frame to the recorder with the command in force and the camera's ground
+    truth; never blocks (a bounded queue) and never raises: recording never stops frames."""
+    try:
+        recorder.offer(frame, app.governor.last_sent, app.camera.frame_truth(frame))
+    except Exception:  # a bug: this frame is not recorded, the run goes on
+        failures.exception("frame %d not recorded (%d failures)", frame.seq, failures.count + 1)
 
 
 async def behavior_loop(app: App) -> None:

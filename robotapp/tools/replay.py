@@ -13,7 +13,11 @@ Per frame the network runs once: ``pipeline.run(frame)`` gives the ROIs (the pro
 drawn) and the detections, then ``pipeline.track(frame, result)`` the tracks, as
 :meth:`ProposalPipeline.process` does. With an events file the guidance
 state, the last spoken line and the decision follow the events, lined up by
-:func:`robotapp.view.frame.frame_event_time`.
+:func:`robotapp.view.frame.frame_event_time` from :func:`events_alignment`: a recording the
+app made (``[camera] record``) says where its stamps sit on the event log's clock
+(``recording.json``'s ``app_t0``), so its frames line up exactly; for any other source the
+first frame is put at the ``started`` event. ``events_offset_s`` moves the frames further,
+in either case.
 """
 
 from __future__ import annotations
@@ -55,15 +59,30 @@ DEFAULT_FPS = 15.0
 @dataclass(frozen=True)
 class FrameSource:
     """One source's frames: ``description``, nominal ``fps``, camera ``mount`` and per
-    frame (name, stamp s, odometry pose, intrinsics, depth loader)."""
+    frame (name, stamp s, odometry pose, intrinsics, depth loader); ``app_t0``: the event
+    log's time of stamp 0, for a recording the app made (None: unknown)."""
 
     description: str
     fps: float
     mount: CameraMount
     frames: tuple[tuple[str, float, Pose2D, Intrinsics, Callable[[], np.ndarray]], ...]
+    app_t0: float | None = None
 
     def __len__(self) -> int:
         return len(self.frames)
+
+
+def events_alignment(
+    source: FrameSource, events: Iterable[Mapping[str, Any]]
+) -> tuple[float, float]:
+    """(first_stamp, origin) for :func:`~robotapp.view.frame.frame_event_time`: a frame
+    stamped ``s`` is at event time ``s - first_stamp + origin (+ offset)``. A source with
+    ``app_t0`` (recorded by the app) gives (0, app_t0), so ``t = s + app_t0`` exactly;
+    otherwise the first frame goes to the first ``started`` event: (stamp_0, t_started)."""
+    if source.app_t0 is not None:
+        return 0.0, float(source.app_t0)
+    first_stamp = source.frames[0][1] if source.frames else 0.0
+    return first_stamp, events_origin(events)
 
 
 def _reader_frames(reader: Any) -> tuple[Any, ...]:
@@ -105,8 +124,9 @@ def open_frames(path: str | Path, cache: Path | None = None) -> FrameSource:
     try:
         if recording:  # with ground truth or without: only the frames count
             reader = RecordingReader(path)
+            meta = reader.meta
             return FrameSource(
-                f"recording {path}", reader.meta.fps, reader.meta.mount, _reader_frames(reader)
+                f"recording {path}", meta.fps, meta.mount, _reader_frames(reader), meta.app_t0
             )
         dataset, mount, description = open_source(path, None, cache or default_cache_dir())
         reader = getattr(dataset, "reader", None)  # a scenario: its rendered recording
@@ -142,7 +162,8 @@ def replay(
     tracker's (default: :func:`robotapp.tools.evaluation.run.tracker_config`, the parameters
     ``robotapp evaluate`` uses); ``guidance`` and ``navigation`` what the map shows
     (default: their dataclass defaults); ``events_offset_s`` moves the frames against
-    the events. Raises :class:`ViewError` for bad input (nothing is left at ``out``).
+    the events (on top of :func:`events_alignment`). Raises :class:`ViewError` for bad
+    input (nothing is left at ``out``).
     """
     from robotapp.tools.evaluation.run import tracker_config
 
@@ -156,7 +177,6 @@ def replay(
         timeline = ViewState(load_events(events))
     else:
         timeline = ViewState(events)
-    origin = events_origin(timeline.events)
     try:
         pipeline = ProposalPipeline(perception, tracking=tracking or tracker_config())
     except ValueError as exc:  # a bad model or tracking parameter file
@@ -166,7 +186,9 @@ def replay(
         raise ViewError(f"{source}: the recording has no frame")
     guidance = guidance or GuidanceConfig()
     navigation = navigation or NavigationConfig()
-    first_stamp = frames.frames[0][1]
+    first_stamp, origin = events_alignment(frames, timeline.events)
+    if events is not None and frames.app_t0 is not None:
+        log.info("events lined up by the recording's app_t0 = %.3f s", frames.app_t0)
     total = len(frames)
     with VideoWriter(out, frames.fps) as video:
         for k, (name, stamp, odom, intrinsics, load) in enumerate(frames.frames):

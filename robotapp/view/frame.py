@@ -15,14 +15,16 @@ events up to a time.
 
 Lining up a recorded events file with a recording's frames (:func:`frame_event_time`):
 an event's ``t`` is seconds since the app's event log opened; a recording's stamps are
-seconds since its own start, and neither file says when the other began (the ``started``
-event carries the wall clock, a recording does not). The rule is therefore: the first
-frame is at the ``t`` of the first ``started`` event (the camera has started by then and
-delivers its first frame right after; 0 when there is no such event), later frames
-follow their stamps, and ``offset_s`` (``robotapp view --events-offset``) moves the
-frames against the events where that guess is off::
+seconds since its own start. A recording the app made says where its stamps sit on the
+events' clock (``recording.json``'s ``app_t0``): ``first_stamp = 0``, ``origin =
+app_t0``. Another one does not, and the first frame is put at the ``t`` of the first
+``started`` event (the camera has started by then and delivers its first frame right
+after; 0 when there is no such event): ``first_stamp = stamp_0``, ``origin =
+t_started`` (the choice: :func:`robotapp.tools.replay.events_alignment`). ``offset_s``
+(``robotapp view --events-offset``) moves the frames against the events where that is
+off::
 
-    t_k = (stamp_k - stamp_0) + t_started + offset_s
+    t_k = (stamp_k - first_stamp) + origin + offset_s
 """
 
 from __future__ import annotations
