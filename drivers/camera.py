@@ -51,7 +51,7 @@ class CameraRecordConfig:
         "each run writes a new subfolder named by its UTC start time (YYYYMMDDTHHMMSSZ), with "
         "the odometry, the velocity command in force and, in the simulated world, the ground "
         "truth of each frame; empty = no recording",
-        path="out",
+        path="out-dir",
     )
     record_min_free_mb: float = option(
         500.0,

@@ -89,7 +89,19 @@ CASES = {
         ["--set base.start_yaw_deg=270", "start_yaw_deg", "<= 180.0"],
     ),
     "not toml": ("[camera\n", [], ["not valid TOML"]),
+    "not toml at a key": (
+        "[camera]\nkind = 'playback'\npace = fast\n",
+        [],
+        ["[camera] pace: not valid TOML", "line 3"],
+    ),
+    "output under a file": (
+        "[logging]\nevent_log = 'bad.toml/events.jsonl'\n",
+        [],
+        ["[logging] event_log", "cannot be created", "is a file, not a folder"],
+    ),
 }
+# more, with the files they need (models, tracking parameters, bytes that are not UTF-8), and
+# each through `run` as well: tests/test_bad_inputs.py
 
 
 @pytest.mark.parametrize("case", sorted(CASES))

@@ -74,12 +74,14 @@ def test_a_model_file_that_is_missing_stops_at_the_config(
     assert str(missing) not in err  # the failure is said once, on its FAIL line
 
 
-def test_a_model_file_that_cannot_be_loaded_fails_naming_it(
+def test_a_model_file_that_cannot_be_loaded_stops_at_the_config(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, small_recording: Path
 ) -> None:
+    # config validation opens the model (option check, tests/test_bad_inputs.py): a file
+    # that is no ONNX model is a configuration error, said once on the FAIL config line
     broken = tmp_path / "detector.onnx"
     broken.write_bytes(b"this is not an ONNX model")
-    code, lines, _ = doctor(
+    code, lines, err = doctor(
         capsys,
         "--config",
         DRY_RUN,
@@ -88,11 +90,11 @@ def test_a_model_file_that_cannot_be_loaded_fails_naming_it(
         "--set",
         f"camera.path={small_recording}",
     )
-    assert code == 1
-    (model_line,) = [line for line in lines if line.startswith("FAIL model")]
-    assert model_line.startswith(f"FAIL model (proposals): cannot load detector model {broken}")
-    assert "-> [perception] model must be a detector model" in model_line
-    assert lines[-1] == "3 of 4 device checks passed; failed: model (proposals)"
+    assert code == 2
+    assert lines[0].startswith("FAIL config: ")
+    assert f'[perception] model = "{broken}" is not a usable detector model' in lines[0]
+    assert not [line for line in lines if line.startswith("FAIL model")]
+    assert str(broken) not in err
 
 
 def test_an_unreachable_robotino_fails_with_a_hint(

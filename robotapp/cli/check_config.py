@@ -1,6 +1,7 @@
 """``robotapp check-config --config FILE [--set SECTION.KEY=VALUE ...]``: validate a
 configuration and print it resolved, every option with its documentation (exit 2 when it
-is wrong). ``robotapp check-config FILE`` is the same."""
+is wrong: every input that ``robotapp run`` would fail on is checked, docs/hardware.md "Bad
+inputs"). ``robotapp check-config FILE`` is the same."""
 
 from __future__ import annotations
 
@@ -18,9 +19,11 @@ def add_parser(subparsers: Subparsers) -> None:
         NAME,
         help="validate a configuration and print it resolved",
         description="Validate a configuration (with its --set overrides) exactly as "
-        "'robotapp run' would, then print every section and option resolved, with its "
-        "default and its documentation. A problem gives one line naming the file (or the "
-        "--set), the key, the value and what is allowed, and exit status 2.",
+        "'robotapp run' would (the detector model and the tracking parameters are opened "
+        "and checked, output paths checked without writing anything), then print every "
+        "section and option resolved, with its default and its documentation. A problem "
+        "gives one line naming the file (or the --set), the key, the value and what is "
+        "wrong or allowed, and exit status 2.",
     )
     add_config_argument(parser)
 

@@ -35,6 +35,7 @@ from robotapp.common.types import DepthFrame
 from robotapp.perception.detection.clustering import ClusterConfig
 from robotapp.perception.detection.detector import Detector, DetectorConfig, to_world_floor
 from robotapp.perception.detection.ground import GroundResult
+from robotapp.perception.detection.model_meta import model_file_problem
 from robotapp.perception.detection.proposals import ProposalConfig, Proposals, propose
 from robotapp.perception.detection.templates import TemplateConfig
 from robotapp.perception.detection.types import Detection, RoiSet, Segment, StageTimes
@@ -53,6 +54,7 @@ class ProposalPipelineConfig:
         path="file",
         shipped="detector",
         required=True,
+        check=model_file_problem,
     )
     threads: int = option(2, "onnxruntime intra-op threads", min=1, max=64)
     score_threshold: float = option(0.9, "keep detections scoring at least this", min=0, max=1)

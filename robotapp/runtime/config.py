@@ -8,7 +8,15 @@ dataclass declared with :func:`robotapp.common.options.option`, where it is docu
 The whole file, plus any ``--set section.key=value`` overrides, is validated
 before anything starts. Any problem raises :class:`ConfigError` whose message
 names the file (or the ``--set`` argument), the section and key, the bad value
-and what is allowed; the CLI prints it and exits with status 2.
+and what is allowed, in one line; the CLI prints it and exits with status 2.
+
+Every input that ``robotapp run`` would fail on is checked here, so ``check-config`` and
+``run`` fail alike: the file's own bytes (UTF-8, TOML; the line, section and key of the
+first bad byte or token), each value's type, range and choices, input paths (they exist),
+output paths (``path="out"``/``"out-dir"``: nothing is created; see :func:`_path_problem`),
+and what an option's own ``check`` says (``option(check=...)``: the detector model opened
+and held to its contract, the tracking parameters read, the speech player's command line
+split), for given values and defaults alike.
 
 Relative paths are taken from the folder of the config file (from the current
 folder for a ``--set`` value). An empty
@@ -19,6 +27,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import re
 import tomllib
 import typing
 from collections.abc import Callable
@@ -235,7 +245,22 @@ def _allowed(meta: dict[str, Any], tp: Any) -> str:
 
 
 def _check_value(value: Any, tp: Any, meta: dict[str, Any], base_dir: Path) -> tuple[Any, str]:
-    """(converted value, "") or (None, the problem)."""
+    """(converted value, "") or (None, the problem): the type, range, choices and path
+    checks, then the option's own ``check`` (``option(check=...)``) on a value not empty."""
+    converted, problem = _convert(value, tp, meta, base_dir)
+    check = meta.get("check")
+    if problem or check is None or converted in ("", None):
+        return converted, problem
+    try:
+        problem = check(converted)
+    except Exception as exc:  # a check must not raise; if it does, that is the problem
+        problem = f"cannot be checked: {type(exc).__name__}: {exc}"
+    if problem:
+        return None, " ".join(str(problem).split())  # one line, whatever the check said
+    return converted, ""
+
+
+def _convert(value: Any, tp: Any, meta: dict[str, Any], base_dir: Path) -> tuple[Any, str]:
     converted = _check_type(value, tp)
     if converted is None:
         return None, f"must be {_allowed(meta, tp)}"
@@ -255,16 +280,101 @@ def _check_value(value: Any, tp: Any, meta: dict[str, Any], base_dir: Path) -> t
     if kind and converted == SHIPPED_VALUE and meta.get("shipped"):
         return str(SHIPPED_FILES[meta["shipped"]]()), ""
     if kind and converted:
-        path = Path(converted).expanduser()
-        if not path.is_absolute():
-            path = base_dir / path
-        path = Path(str(path.resolve()))
-        if kind == "dir" and not path.is_dir():
-            return None, f"names a folder that does not exist ({path})"
-        if kind == "file" and not path.is_file():
-            return None, f"names a file that does not exist ({path})"
+        try:
+            path = Path(converted).expanduser()
+            if not path.is_absolute():
+                path = base_dir / path
+            path = Path(str(path.resolve()))
+            problem = _path_problem(path, kind)
+        except (OSError, ValueError, RuntimeError) as exc:  # a NUL byte, no home, a loop
+            return None, f"is not a usable path: {exc}"
+        if problem:
+            return None, problem
         converted = str(path)
     return converted, ""
+
+
+#: Filesystems that take no new files: writing an output there fails however it is tried.
+PSEUDO_FILESYSTEMS = frozenset(
+    [
+        "proc",
+        "sysfs",
+        "cgroup",
+        "cgroup2",
+        "devpts",
+        "securityfs",
+        "debugfs",
+        "tracefs",
+        "pstore",
+        "efivarfs",
+        "bpf",
+        "configfs",
+        "fusectl",
+        "binfmt_misc",
+        "selinuxfs",
+    ]
+)
+
+
+def _path_problem(path: Path, kind: str) -> str | None:
+    """What is wrong with a resolved path of an option ``path=kind``, or None. An output
+    (``"out"``: a file, ``"out-dir"``: a folder) is checked without creating anything:
+    where it exists it must be of its kind and writable; else its nearest existing
+    ancestor must be a writable folder on a filesystem that takes new files."""
+    if kind == "dir":
+        return None if path.is_dir() else f"names a folder that does not exist ({path})"
+    if kind == "file":
+        return None if path.is_file() else f"names a file that does not exist ({path})"
+    want = "folder" if kind == "out-dir" else "file"
+    if path.exists():
+        if path.is_dir() != (kind == "out-dir"):
+            other = "file" if want == "folder" else "folder"
+            return f"names a {other}, not a {want} to write ({path})"
+        if not os.access(path, os.W_OK):
+            return f"names a {want} that is not writable ({path})"
+        where = _filesystem_problem(path)
+        return f"cannot be written ({path}): {where}" if where else None
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        return f"cannot be created ({path}): {ancestor} is a file, not a folder"
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        return f"cannot be created ({path}): the folder {ancestor} is not writable"
+    where = _filesystem_problem(ancestor, creating=True)
+    return f"cannot be created ({path}): {where}" if where else None
+
+
+def _filesystem_problem(path: Path, creating: bool = False) -> str | None:
+    """Why nothing can be written at ``path`` because of its filesystem (read-only; when
+    ``creating``, a pseudo filesystem such as /proc), or None."""
+    stat = os.statvfs(path)
+    if stat.f_flag & os.ST_RDONLY:
+        return f"{path} is on a read-only filesystem"
+    fstype = _filesystem_type(path) if creating else None
+    if fstype in PSEUDO_FILESYSTEMS:
+        return f"{path} is on the {fstype} filesystem, where no files can be created"
+    return None
+
+
+def _filesystem_type(path: Path) -> str | None:
+    """The type of the filesystem mounted at the longest mount point above ``path``
+    (``/proc/self/mountinfo``), or None where that cannot be read (not Linux)."""
+    try:
+        lines = Path("/proc/self/mountinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return None
+    best, fstype = -1, None
+    text = str(path)
+    for line in lines.splitlines():
+        fields = line.split(" ")
+        if " - " not in line or len(fields) < 5:
+            continue
+        point = re.sub(r"\\([0-7]{3})", lambda m: chr(int(m.group(1), 8)), fields[4])
+        inside = text == point or text.startswith(point.rstrip("/") + "/")
+        if inside and len(point) > best:
+            best, fstype = len(point), line.split(" - ", 1)[1].split(" ")[0]
+    return fstype
 
 
 # -- sections ----------------------------------------------------------------------
@@ -304,10 +414,19 @@ def _build(
             raise ConfigError(
                 f"{source}: [{section}] {name} is required{label}: {f.metadata['doc']}"
             )
-    # defaults that are relative paths are resolved the same way as given values
+    # defaults that are relative paths are resolved the same way as given values, and
+    # defaults are checked (option(check=...)) as given values are: "shipped" is a model
     for name, f in fields.items():
-        if name not in kwargs and f.metadata.get("path") and f.default not in ("", None):
-            kwargs[name], _ = _check_value(f.default, hints[name], dict(f.metadata), base_dir)
+        meta = dict(f.metadata)
+        if name in kwargs or f.default in ("", None, dataclasses.MISSING):
+            continue
+        if meta.get("path") or meta.get("check"):
+            kwargs[name], problem = _check_value(f.default, hints[name], meta, base_dir)
+            if problem:
+                raise ConfigError(
+                    f"{source}: [{section}] {name} = {_fmt(f.default)} (the default){label} "
+                    f"{problem}"
+                )
     try:
         return cls(**kwargs)
     except ValueError as exc:  # the dataclass's own checks (__post_init__), across options
@@ -363,16 +482,50 @@ def load_config(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -
     """Read, merge overrides into, and validate a configuration file."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"{path}: configuration file not found") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read configuration file: {exc}") from None
     try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        start = raw.rfind(b"\n", 0, exc.start) + 1
+        line = raw.count(b"\n", 0, exc.start) + 1
+        where = _place(raw[: exc.start].decode("utf-8", "replace"), line)
+        raise ConfigError(
+            f"{path}: {where}line {line}, column {exc.start - start + 1}: byte "
+            f"0x{raw[exc.start]:02x} is not UTF-8 (a configuration file is UTF-8 text: save "
+            "it as UTF-8)"
+        ) from None
+    if text.startswith("\ufeff"):
+        raise ConfigError(
+            f"{path}: starts with a byte-order mark (BOM): save it as UTF-8 without a BOM"
+        )
+    try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        at = re.search(r"at line (\d+), column (\d+)", str(exc))
+        where = _place(text, int(at.group(1))) if at else ""
+        raise ConfigError(f"{path}: {where}not valid TOML: {exc}") from None
     return config_from_dict(data, path, overrides)
+
+
+_HEADER = re.compile(r"^\s*\[+\s*([A-Za-z0-9_.-]+)\s*\]")
+_KEY = re.compile(r"^\s*([A-Za-z0-9_-]+)\s*=")
+
+
+def _place(text: str, line: int) -> str:
+    """``"[section] key: "`` of line ``line`` (1-based) of a configuration's ``text``, as
+    far as the text up to that line says (the last table header above it, the key the line
+    starts with), or ``""``: for the one line of an error in a file that does not parse."""
+    lines = text.splitlines()
+    headers = [m.group(1) for m in map(_HEADER.match, lines[: line - 1]) if m]
+    key = _KEY.match(lines[line - 1]) if 0 < line <= len(lines) else None
+    place = f"[{headers[-1]}]" if headers else ""
+    if key:
+        place = f"{place} {key.group(1)}".strip()
+    return f"{place}: " if place else ""
 
 
 def config_from_dict(

@@ -35,8 +35,10 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 from robotapp.common.classes import CLASSES
@@ -281,3 +283,65 @@ def _check_io(kind: str, args: Sequence[Any], expected: dict[str, list[int | Non
                     f"model {kind} {arg.name!r} has dim {axis} = {got!r}, expected {exp} "
                     f"(shape {shape}, expected {want})"
                 )
+
+
+def read_model_meta(path: str | Path) -> ModelMeta:
+    """Open the model at ``path`` as the detector will (an ONNX Runtime session on the CPU,
+    one thread, quiet) and check it against the contract: its metadata, inputs and outputs
+    (:meth:`ModelMeta.from_session`). Raises :class:`ModelError` saying what is wrong, in
+    one line. About 15 ms for the shipped model (the configuration validator runs it)."""
+    import onnxruntime as ort
+
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise ModelError(f"cannot read it: {exc.strerror or exc}") from None
+    if size == 0:
+        raise ModelError("the file is empty (0 bytes), not an ONNX model")
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3  # errors only: they come back in the exception
+    try:
+        session = ort.InferenceSession(
+            str(path), sess_options=options, providers=["CPUExecutionProvider"]
+        )
+    except Exception as exc:  # ONNX Runtime raises its own (non-ValueError) types
+        raise ModelError(
+            f"ONNX Runtime cannot load it (a corrupt or truncated file?): {_ort_reason(exc)}"
+        ) from None
+    props = dict(session.get_modelmeta().custom_metadata_map)
+    if "robotapp.format" not in props:
+        inputs = [a.name for a in session.get_inputs()]
+        outputs = [a.name for a in session.get_outputs()]
+        raise ModelError(
+            f"it is an ONNX model but not a detector of this project: no 'robotapp.format' in "
+            f"its metadata, inputs {inputs} and outputs {outputs} (expected "
+            f"{list(INPUT_NAMES)} and {list(OUTPUT_NAMES)}; models/README.md)"
+        )
+    return ModelMeta.from_session(session)
+
+
+def model_file_problem(path: str) -> str | None:
+    """What is wrong with the detector model at ``path`` (see :func:`read_model_meta`), as a
+    phrase for the configuration's error line; None when it meets the contract. The check
+    of ``[perception] model`` (``option(check=...)``)."""
+    try:
+        read_model_meta(path)
+    except ModelError as exc:
+        return f"is not a usable detector model ({path}): {' '.join(str(exc).split())}"
+    return None
+
+
+def _ort_reason(exc: Exception) -> str:
+    """ONNX Runtime's message without its boilerplate and the path:
+    ``[ONNXRuntimeError] : 7 : INVALID_PROTOBUF : Load model from X failed:Protobuf parsing
+    failed.`` -> ``INVALID_PROTOBUF: Protobuf parsing failed.``"""
+    text = " ".join(str(exc).split())
+    match = re.match(r"\[ONNXRuntimeError\] : \d+ : (\w+) : (.*)$", text)
+    if match is None:
+        return text or type(exc).__name__
+    code, rest = match.groups()
+    rest = re.sub(r"^Load model from .* failed:\s*", "", rest)
+    return f"{code}: {rest}"

@@ -66,17 +66,36 @@ class TrackingParams:
     # -- files ------------------------------------------------------------------------------
     @classmethod
     def load(cls, path: str | Path) -> TrackingParams:
+        """Read and validate the file at ``path``; :class:`ParamsError` names the file and
+        the key (or the line of a byte that is not UTF-8)."""
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text())
+            raw = path.read_bytes()
         except OSError as exc:
-            raise ParamsError(f"{path}: cannot read tracking parameters: {exc}") from exc
+            raise ParamsError(
+                f"{path}: cannot read tracking parameters: {exc.strerror or exc}"
+            ) from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            line = raw.count(b"\n", 0, exc.start) + 1
+            raise ParamsError(
+                f"{path}: not UTF-8 text: byte 0x{raw[exc.start]:02x} on line {line} "
+                "(a TOML file must be UTF-8)"
+            ) from None
+        try:
+            data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ParamsError(f"{path}: not valid TOML: {exc}") from exc
+            raise ParamsError(f"{path}: not valid TOML: {exc}") from None
         return cls.from_dict(data, str(path))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "tracking parameters") -> TrackingParams:
+        """Validate parsed TOML ``data``; every :class:`ParamsError` names ``where`` and the
+        key: missing, not numbers, a ragged or wrongly shaped matrix, not finite, rows not
+        summing to 1, a covariance that is not positive definite."""
+        k = len(CLASSES)
+
         def need(key: str) -> Any:
             if key not in data:
                 raise ParamsError(f"{where}: key '{key}' is missing")
@@ -86,24 +105,30 @@ class TrackingParams:
         if not isinstance(classes, list) or list(classes) != list(CLASSES):
             raise ParamsError(f"{where}: 'classes' must be {list(CLASSES)}, got {classes}")
         try:
-            hmm = ClassModel(
-                np.asarray(need("prior"), float),
-                np.asarray(need("measurement"), float),
-                np.asarray(need("transition"), float),
-            )
-        except (ValueError, TypeError) as exc:
-            raise ParamsError(f"{where}: {exc}") from exc
-        try:
+            prior = _array("prior", need("prior"), (k,))
+            measurement = _array("measurement", need("measurement"), (k, k))
+            transition = _array("transition", need("transition"), (k, k))
+            observation_cov = _array("observation_cov", need("observation_cov"), (2, 2))
+            acceleration_var = _number("acceleration_var", need("acceleration_var"))
+            frame_rate_hz = _number("frame_rate_hz", need("frame_rate_hz"))
+            extra = data.get("extra", {})
+            if not isinstance(extra, dict):
+                raise ValueError(f"'extra' must be a table [extra], got {extra!r}")
+            source = data.get("source", "")
+            if not isinstance(source, str):
+                raise ValueError(f"'source' must be a string, got {source!r}")
             return cls(
-                hmm,
-                float(need("acceleration_var")),
-                np.asarray(need("observation_cov"), float),
-                float(need("frame_rate_hz")),
-                str(data.get("source", "")),
-                dict(data.get("extra", {})),
+                ClassModel(prior, measurement, transition),
+                acceleration_var,
+                observation_cov,
+                frame_rate_hz,
+                source,
+                dict(extra),
             )
-        except (ValueError, TypeError) as exc:
-            raise ParamsError(f"{where}: {exc}") from exc
+        except ParamsError:
+            raise
+        except (ValueError, TypeError, np.linalg.LinAlgError) as exc:
+            raise ParamsError(f"{where}: {exc}") from None
 
     def to_toml(self) -> str:
         def vec(v: np.ndarray) -> str:
@@ -138,6 +163,56 @@ class TrackingParams:
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text(self.to_toml())
         tmp.replace(path)
+
+
+def params_file_problem(path: str) -> str | None:
+    """What is wrong with the tracking-parameter file at ``path`` (see
+    :meth:`TrackingParams.load`), as a phrase for the configuration's error line; None when
+    it can be used. The check of ``[tracking] params`` (``option(check=...)``)."""
+    try:
+        TrackingParams.load(path)
+    except ParamsError as exc:
+        return f"is not a usable tracking-parameter file: {' '.join(str(exc).split())}"
+    return None
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _number(key: str, value: Any) -> float:
+    """A finite number, else ValueError naming ``key``."""
+    if not _is_number(value) or not math.isfinite(value):
+        raise ValueError(f"'{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _array(key: str, value: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` (TOML lists) as a float array of ``shape``: a vector of ``n`` numbers or
+    a matrix of rows of equal length, every element a finite number; else a ValueError
+    naming ``key`` (and the row) - never numpy's own message about a ragged sequence."""
+    what = (
+        f"a list of {shape[0]} numbers"
+        if len(shape) == 1
+        else f"a {shape[0]} x {shape[1]} matrix ({shape[0]} rows of {shape[1]} numbers)"
+    )
+    if not isinstance(value, list):
+        raise ValueError(f"'{key}' must be {what}, got {value!r}")
+    rows = [value] if len(shape) == 1 else value
+    if len(shape) == 2 and len(rows) != shape[0]:
+        raise ValueError(f"'{key}' must be {what}, got {len(rows)} rows")
+    for i, row in enumerate(rows):
+        name = f"'{key}'" if len(shape) == 1 else f"'{key}' row {i + 1}"
+        if not isinstance(row, list):
+            raise ValueError(f"{name} must be a list of {shape[-1]} numbers, got {row!r}")
+        if len(row) != shape[-1]:
+            raise ValueError(
+                f"{name} has {len(row)} values, expected {shape[-1]} ('{key}' must be {what})"
+            )
+        bad = [v for v in row if not _is_number(v) or not math.isfinite(v)]
+        if bad:
+            raise ValueError(f"{name} holds {bad[0]!r}: every value must be a finite number")
+    return np.asarray(value, dtype=np.float64)
 
 
 def _toml_str(s: str) -> str:

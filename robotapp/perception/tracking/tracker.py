@@ -59,7 +59,11 @@ from robotapp.common.options import option
 from robotapp.common.types import DepthFrame
 from robotapp.perception.detection.types import Detection
 from robotapp.perception.tracking.field_of_view import FieldOfView, FloorProjector
-from robotapp.perception.tracking.params import TrackingParams, generic_params
+from robotapp.perception.tracking.params import (
+    TrackingParams,
+    generic_params,
+    params_file_problem,
+)
 from robotapp.perception.types import TrackedPerson
 
 log = logging.getLogger(__name__)
@@ -78,6 +82,7 @@ class TrackerConfig:
         '"shipped" = the parameters estimated for the shipped detector)',
         path="file",
         shipped="tracking-params",
+        check=params_file_problem,
     )
     gate_chi2: float = option(
         5.991,
@@ -127,12 +132,6 @@ class TrackerConfig:
         min=0.0,
         max=1.0,
     )
-
-    def __post_init__(self) -> None:
-        """A parameter file that cannot be used is a configuration error, found before
-        anything starts (:class:`ParamsError` names the file and the key)."""
-        if self.params:
-            TrackingParams.load(self.params)
 
 
 class Track:
