@@ -22,12 +22,41 @@ when no command arrived for ``watchdog_s`` (200 ms); a stop while the velocity w
 zero is recorded in :attr:`FakeRobotino.watchdog_stops` (the client was supposed to
 keep commanding). The bumper does not stop the motors (the app's governor does).
 
-Faults for the next ``count`` requests (or until :meth:`FakeRobotino.clear_faults`),
-optionally only on one path: :meth:`~FakeRobotino.fail` (an HTTP error status, 500),
-:meth:`~FakeRobotino.slow` (answer after a delay; a command takes effect then),
-:meth:`~FakeRobotino.malformed` (a bad body, 200 OK). :meth:`~FakeRobotino.stop` and
-:meth:`~FakeRobotino.start` (again) serve on the same port; between them connections
-are refused.
+Faults, each for the next ``count`` matching requests (None: until
+:meth:`FakeRobotino.clear_faults`), optionally only on one path (the first matching fault
+wins; the faults' order is the order they were added):
+
+=====================================  ==================================================
+:meth:`~FakeRobotino.fail`             an HTTP error status (500); a command is not taken
+:meth:`~FakeRobotino.slow`             the answer after ``delay_s``; a command takes
+                                       effect only then
+:meth:`~FakeRobotino.malformed`        200 OK with a bad body (default: a wrong type,
+                                       :data:`DEFAULT_MALFORMED`); a command is taken
+:meth:`~FakeRobotino.garbage`          200 OK, ``Content-Type: application/json``, a body
+                                       of bytes that are neither UTF-8 nor JSON
+                                       (:data:`GARBAGE`); a command is taken
+:meth:`~FakeRobotino.wrong_length`     a Content-Length ``delta`` bytes off the body: more
+                                       (the client waits for bytes that never come; the
+                                       connection stays open) or fewer (bytes follow the
+                                       answer's end); a command is taken
+:meth:`~FakeRobotino.trickle`          the whole answer (status line, headers, body) one
+                                       byte at a time, ``byte_delay_s`` apart (each gap
+                                       shorter than any per-read timeout); a command is
+                                       taken when it arrives
+:meth:`~FakeRobotino.segmented`        headers and body as two writes, ``gap_s`` apart,
+                                       with Nagle's algorithm on: the body waits for the
+                                       client's ACK of the headers (a client that delays
+                                       its ACKs stalls about 40 ms per answer)
+:meth:`~FakeRobotino.freeze_odometry`  ``GET /data/odometry`` answers the same reading
+                                       every time (the one at the freeze: pose, velocity,
+                                       seq) while the motion model goes on
+:meth:`~FakeRobotino.nan_odometry`     the odometry with one field NaN (written ``NaN``,
+                                       as Python's json writes it)
+=====================================  ==================================================
+
+:meth:`~FakeRobotino.stop` and :meth:`~FakeRobotino.start` (again) serve on the same port;
+between them connections are refused. Normal answers go out in one write with
+TCP_NODELAY.
 
 Run ``python -m robotapp.drivers.robotino.fake_rest_server --port 8080`` to try the driver
 without a robot (docs/hardware.md).
@@ -45,21 +74,26 @@ import socket
 import threading
 import time
 from dataclasses import dataclass
+from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
 
 log = logging.getLogger("robotapp.drivers.robotino.fake_rest_server")
 
-#: A default malformed answer per path (a wrong type where a number or bool belongs).
-DEFAULT_MALFORMED: dict[str, bytes] = {
-    "/data/odometry": b'[0.0, 0.0, "north", 0.0, 0.0, 0.0, 1]',
-    "/data/bumper": b'{"value": "no"}',
-}
-
 ODOMETRY = "/data/odometry"
 BUMPER = "/data/bumper"
 OMNIDRIVE = "/data/omnidrive"
+
+#: A default malformed answer per path (a wrong type where a number or bool belongs; for
+#: the command, JSON cut off).
+DEFAULT_MALFORMED: dict[str, bytes] = {
+    ODOMETRY: b'[0.0, 0.0, "north", 0.0, 0.0, 0.0, 1]',
+    BUMPER: b'{"value": "no"}',
+    OMNIDRIVE: b'{"ok": tr',
+}
+#: A garbage body: not UTF-8, not JSON.
+GARBAGE = b"\x8b\x00\xff\xfe garbage \x9c\x80\xc3("
 
 
 @dataclass(frozen=True)
@@ -78,8 +112,12 @@ class Command:
 
 @dataclass
 class Fault:
-    """An injected fault: ``kind`` "error" (answer ``status``), "slow" (answer after
-    ``delay_s``) or "malformed" (answer ``body``, or :data:`DEFAULT_MALFORMED`), for the
+    """An injected fault (module doc): ``kind`` one of "error" (answer ``status``), "slow"
+    (answer after ``delay_s``), "malformed" (answer ``body``, or :data:`DEFAULT_MALFORMED`),
+    "garbage" (answer ``body``, or :data:`GARBAGE`), "length" (Content-Length off by
+    ``length_delta``), "trickle" (one byte every ``delay_s``), "segmented" (headers, then
+    after ``delay_s`` the body, Nagle on), "frozen" (the odometry reading ``body`` again and
+    again; taken at the first answer), "nan" (odometry field number ``field`` NaN); for the
     next ``count`` matching requests (None: until cleared), on ``path`` only (None: all)."""
 
     kind: str
@@ -88,6 +126,8 @@ class Fault:
     status: int = 500
     delay_s: float = 0.0
     body: bytes | None = None
+    length_delta: int = 0
+    field: int = 0
 
     def matches(self, path: str) -> bool:
         return self.path is None or self.path == path
@@ -129,7 +169,7 @@ class _Server(ThreadingHTTPServer):
 class _Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"  # keep-alive, as a client would hope for
     timeout = 10.0  # an idle kept-alive connection is dropped after this
-    disable_nagle_algorithm = True  # headers and body go out at once (no delayed-ACK stall)
+    disable_nagle_algorithm = True  # no delayed-ACK stall (but see FakeRobotino.segmented)
     server: _Server
 
     def setup(self) -> None:
@@ -262,6 +302,40 @@ class FakeRobotino:
         """Answer the next ``count`` requests with ``body`` (default: a wrong type)."""
         self._add(Fault("malformed", count, path, body=body))
 
+    def garbage(
+        self, count: int | None = None, path: str | None = None, body: bytes = GARBAGE
+    ) -> None:
+        """Answer 200 OK with bytes that are neither UTF-8 nor JSON (a command is taken)."""
+        self._add(Fault("garbage", count, path, body=body))
+
+    def wrong_length(self, delta: int, count: int | None = None, path: str | None = None) -> None:
+        """Declare a Content-Length ``delta`` bytes longer (> 0) or shorter (< 0) than the
+        body sent."""
+        if delta == 0:
+            raise ValueError("delta must not be 0")
+        self._add(Fault("length", count, path, length_delta=delta))
+
+    def trickle(
+        self, byte_delay_s: float = 0.02, count: int | None = None, path: str | None = None
+    ) -> None:
+        """Send each answer one byte at a time, ``byte_delay_s`` apart."""
+        self._add(Fault("trickle", count, path, delay_s=byte_delay_s))
+
+    def segmented(
+        self, gap_s: float = 0.0, count: int | None = None, path: str | None = None
+    ) -> None:
+        """Send headers and body as two writes, ``gap_s`` apart, with Nagle's algorithm on."""
+        self._add(Fault("segmented", count, path, delay_s=gap_s))
+
+    def freeze_odometry(self, count: int | None = None) -> None:
+        """Answer the odometry reading of now (pose, velocity, seq) to every later read."""
+        self._add(Fault("frozen", count, ODOMETRY))
+
+    def nan_odometry(self, field: str = "x", count: int | None = None) -> None:
+        """Answer the odometry with ``field`` (x, y, rot, vx, vy, omega or seq) NaN."""
+        names = ("x", "y", "rot", "vx", "vy", "omega", "seq")
+        self._add(Fault("nan", count, ODOMETRY, field=names.index(field)))
+
     def clear_faults(self) -> None:
         with self._lock:
             self._faults.clear()
@@ -354,9 +428,26 @@ class FakeRobotino:
             self._respond(handler, fault.status, b'{"error": "injected fault"}')
             return
         status, answer = self._answer(method, path, parts.query, body)
-        if fault is not None and fault.kind == "malformed" and status == 200:
-            answer = fault.body if fault.body is not None else DEFAULT_MALFORMED.get(path, b"{")
-        self._respond(handler, status, answer)
+        if fault is not None and status == 200:
+            answer = self._spoil(fault, path, answer)
+        self._respond(handler, status, answer, fault)
+
+    def _spoil(self, fault: Fault, path: str, answer: bytes) -> bytes:
+        """The answer a body fault makes of a good one."""
+        if fault.kind == "malformed":
+            return fault.body if fault.body is not None else DEFAULT_MALFORMED.get(path, b"{")
+        if fault.kind == "garbage":
+            return fault.body if fault.body is not None else GARBAGE
+        if fault.kind == "frozen":
+            with self._lock:
+                if fault.body is None:
+                    fault.body = answer
+                return fault.body
+        if fault.kind == "nan":
+            value = json.loads(answer)
+            value[fault.field] = math.nan
+            return json.dumps(value).encode()
+        return answer
 
     def _answer(self, method: str, path: str, query: str, body: bytes) -> tuple[int, bytes]:
         now = time.monotonic()
@@ -401,13 +492,41 @@ class FakeRobotino:
         return 404, b'{"error": "not found"}'
 
     @staticmethod
-    def _respond(handler: _Handler, status: int, body: bytes) -> None:
+    def _respond(handler: _Handler, status: int, body: bytes, fault: Fault | None = None) -> None:
+        """Write the answer: in one write, or as ``fault`` says (module doc)."""
+        kind = fault.kind if fault is not None else ""
+        delta = fault.length_delta if fault is not None and kind == "length" else 0
+        declared = max(0, len(body) + delta)
         try:
-            handler.send_response(status)
-            handler.send_header("Content-Type", "application/json")
-            handler.send_header("Content-Length", str(len(body)))
-            handler.end_headers()
-            handler.wfile.write(body)
+            phrase = HTTPStatus(status).phrase
+        except ValueError:
+            phrase = "Unknown"
+        head = (
+            f"HTTP/1.1 {status} {phrase}\r\nServer: fake-robotino\r\n"
+            f"Date: {handler.date_time_string()}\r\nContent-Type: application/json\r\n"
+            f"Content-Length: {declared}\r\n\r\n"
+        ).encode("latin-1")
+        closing = handler.server.closing
+        try:
+            sock = handler.connection
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 0 if kind == "segmented" else 1)
+            if kind == "trickle":
+                assert fault is not None
+                data = head + body
+                for i in range(len(data)):
+                    handler.wfile.write(data[i : i + 1])
+                    if closing.wait(fault.delay_s):
+                        handler.close_connection = True
+                        return
+            elif kind == "segmented":
+                assert fault is not None
+                handler.wfile.write(head)
+                if fault.delay_s > 0 and closing.wait(fault.delay_s):
+                    handler.close_connection = True
+                    return
+                handler.wfile.write(body)
+            else:
+                handler.wfile.write(head + body)
         except OSError:  # the client gave up (timed out) or the server is stopping
             handler.close_connection = True
 
@@ -423,8 +542,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--watchdog-s", type=float, default=0.2, help="motors stop after this long without command"
     )
+    parser.add_argument(
+        "--segmented",
+        action="store_true",
+        help="send headers and body of every answer as two writes with Nagle's algorithm on",
+    )
     args = parser.parse_args(argv)
     robot = FakeRobotino(args.port, args.host, watchdog_s=args.watchdog_s)
+    if args.segmented:
+        robot.segmented()
     try:
         robot.start()
     except OSError as exc:

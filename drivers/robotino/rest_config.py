@@ -58,8 +58,8 @@ class RobotinoRestConfig:
     )
     read_timeout_s: float = option(
         0.1,
-        "longest wait for each part of an answer (per socket read); a slower answer counts "
-        "as a link failure",
+        "longest wait for a whole answer, from sending the request to its last byte (a total "
+        "deadline, not per read); a slower answer counts as a link failure",
         min=0.0,
         max=5.0,
         min_exclusive=True,
@@ -105,6 +105,15 @@ class RobotinoRestConfig:
     retry_max_s: float = option(1.0, "longest wait between reconnection tries", min=0.001, max=60.0)
     close_tries: int = option(
         3, "close() tries this many times to post a zero command", min=1, max=10
+    )
+    close_timeout_s: float = option(
+        0.25,
+        "close() ends the request in flight and posts zero over a new connection within this "
+        "long, else gives up (the robot's own 200 ms stop then holds); the app gives "
+        "base.close 0.3 s",
+        min=0.0,
+        max=5.0,
+        min_exclusive=True,
     )
     trace: str = option(
         "",
