@@ -20,8 +20,12 @@ Contract, beyond :class:`~robotapp.drivers.camera.DepthCamera`'s:
   ``loop``, each pass continues the schedule: its first frame comes one frame
   period (1 / fps) after the previous pass's last. Bad frames still take their
   time slot. ``pace = "fast"``: frames as fast as the consumer takes them.
-- With ``loop``, a whole pass without one good frame ends playback with an error
-  logged (rather than spinning forever on a broken recording).
+- A recording without one usable frame ends playback after its first pass, with an
+  error logged, with or without ``loop`` (rather than spinning forever on a broken
+  recording); the app then stops with exit status 1 (a stream that ended without one
+  usable frame). With ``loop``, a later pass without one usable frame (the files changed
+  under it) raises :class:`~robotapp.drivers.errors.DriverError`: the app restarts the
+  camera, which reopens the recording.
 - ``stop()`` ends the iteration promptly, also during a wait between frames; it
   is idempotent.
 """
@@ -136,14 +140,19 @@ class PlaybackCamera(DepthCamera):
                 self._seq += 1
                 self.stats.frames += 1
                 yield frame
-            if not self.config.loop:
-                return
-            if good == 0:
+            if good == 0 and loop_index == 0:
                 log.error(
                     "%s: a whole pass of %d frames without one usable frame; stopping playback",
                     reader.path,
                     len(entries),
                 )
+                return
+            if good == 0:
+                raise DriverError(
+                    f"playback camera: {reader.path}: a whole pass of {len(entries)} frames "
+                    "without one usable frame (the recording changed?)"
+                )
+            if not self.config.loop:
                 return
             loop_index += 1
 

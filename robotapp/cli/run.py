@@ -27,7 +27,8 @@ NAME = "run"
 DESCRIPTION = (
     "Run the robot app: the camera, base and speaker the configuration names, the "
     "perception worker, the behaviour and the motion governor, until it is stopped "
-    "(SIGTERM, SIGINT, the end of a recording or [service] max_runtime_s). Exit status 0 "
+    "(SIGTERM, SIGINT, SIGHUP, SIGQUIT: zero velocity first; the end of a recording or "
+    "[service] max_runtime_s). Exit status 0 "
     "on a clean stop, 1 on a runtime failure, 2 for a configuration error. Use "
     "'robotapp check-config --config FILE' to see every option."
 )

@@ -105,12 +105,18 @@ class BaseState:
     bumper: bool = False
 
 
+#: No depth sensor the app uses reads this far (the Kinect v2 reads to 4.5 m); a depth at
+#: or beyond it is no reading: e.g. 65535 mm, the largest value a 16-bit PNG stores, which
+#: sensors and recorders use for "no return".
+MAX_DEPTH_M = 20.0
+
+
 def depth_problem(depth: object, intrinsics: Intrinsics) -> str | None:
     """Why a depth array cannot be used, or None if it can.
 
     A usable array is 2-D float32 or float64 of shape (intrinsics.height,
     intrinsics.width), finite everywhere, non-negative, with at least one reading
-    (> 0).
+    (> 0 and below :data:`MAX_DEPTH_M`).
     """
     if not isinstance(depth, np.ndarray):
         return f"depth is a {type(depth).__name__}, not a numpy array"
@@ -130,4 +136,6 @@ def depth_problem(depth: object, intrinsics: Intrinsics) -> str | None:
         return "depth has no valid reading (all zero)"
     if (depth < 0).any():
         return "depth has negative values"
+    if not ((depth > 0) & (depth < MAX_DEPTH_M)).any():
+        return f"depth has no valid reading (every reading at or beyond {MAX_DEPTH_M:g} m)"
     return None

@@ -10,10 +10,13 @@ the systemd watchdog only while the perception worker and the governor are alive
 sends STATUS=. The parts are built in :mod:`robotapp.runtime.build`; the tasks are
 :mod:`robotapp.runtime.loops`.
 
-Shutdown (SIGTERM, SIGINT, the source ending, ``max_runtime_s``, or a failure):
-zero velocity first, STOPPING=1, then tasks are cancelled and drivers closed,
-all within ``service.shutdown_timeout_s``. :meth:`App.run` returns the exit code:
-0 clean, 1 runtime failure.
+Shutdown (SIGTERM, SIGINT, SIGHUP or SIGQUIT, all alike; the source ending,
+``max_runtime_s``, or a failure): the governor commands zero at once (every command after a
+stop request is zero), zero velocity is sent first, STOPPING=1, then tasks are cancelled
+and drivers closed, all within ``service.shutdown_timeout_s``. A second signal during the
+shutdown ends the process at once (exit status 1) after one more zero, bounded
+(:data:`FORCED_EXIT_S`). :meth:`App.run` returns the exit code: 0 clean, 1 runtime failure
+(a camera stream that ends without one usable frame is one).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import asyncio
 import contextlib
 import logging
 import math
+import os
 import signal
 import sys
 import threading
@@ -60,6 +64,14 @@ log = logging.getLogger("robotapp")
 
 #: Prompts waiting to be spoken; when the speaker falls this far behind, the oldest is dropped.
 SPEECH_QUEUE_SIZE = 8
+
+#: The signals that stop the app, all the same way (module docstring).
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT)
+
+#: After a second signal: the one more zero may take this long, closing the base as long;
+#: the process ends within FORCED_EXIT_S even if the event loop is stuck.
+FORCED_ZERO_S = 0.2
+FORCED_EXIT_S = 1.0
 
 
 class PeopleSeen:
@@ -126,6 +138,15 @@ class PeopleSeen:
         return f"seen {total} ({classes})"
 
 
+def _exit_now(code: int) -> None:
+    """End the process at once (a second stop signal): the log flushed, nothing else."""
+    with contextlib.suppress(Exception):
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+    os._exit(code)
+
+
 def _person_class(person: TrackedPerson) -> str:
     """The most probable of the person classes (index 0 of the belief is background)."""
     return PERSON_CLASSES[int(np.argmax(person.class_probs[1:]))]
@@ -188,6 +209,9 @@ class App:
         self.exit_code = 0
         self.stop_reason = ""
         self._stop = asyncio.Event()
+        self._signalled: str | None = None  # the first stop signal's name
+        self._shutdown_done = False
+        self._forced: asyncio.Task[None] | None = None  # the exit after a second signal
 
     @property
     def bad_frames(self) -> int:
@@ -196,7 +220,9 @@ class App:
 
     # -- lifecycle --------------------------------------------------------------
     def request_stop(self, reason: str, exit_code: int = 0) -> None:
-        """Begin a shutdown (idempotent; the first reason and a failure code win)."""
+        """Begin a shutdown (idempotent; the first reason and a failure code win). The
+        governor's commands are zero from here on."""
+        self.governor.halt()
         if not self.stop_reason:
             self.stop_reason = reason
             log.info("stopping: %s", reason)
@@ -222,6 +248,7 @@ class App:
                 advancer.cancel()
             return 1
         self.camera_state = "ok"
+        self.governor.camera_started(self.camera.nominal_fps)
         if self.recorder is not None:
             self.recorder.start(loop, self.camera.nominal_fps)
         if self.view.start(self.camera.nominal_fps):
@@ -297,6 +324,7 @@ class App:
         self.events.emit("stopped", exit_code=self.exit_code, summary=self.status_line())
         self.events.close()
         self.notifier.close()
+        self._shutdown_done = True
 
     async def _close_recorder(self, deadline: float) -> None:
         """Let the recorder write what is waiting and its summary (bounded; it never fails
@@ -330,9 +358,36 @@ class App:
     def _install_signal_handlers(self, loop: asyncio.AbstractEventLoop) -> None:
         if threading.current_thread() is not threading.main_thread():
             return
-        for sig in (signal.SIGTERM, signal.SIGINT):
+        for sig in STOP_SIGNALS:
             with contextlib.suppress(NotImplementedError, RuntimeError):
-                loop.add_signal_handler(sig, self.request_stop, sig.name)
+                loop.add_signal_handler(sig, self._on_signal, sig)
+
+    def _on_signal(self, sig: signal.Signals) -> None:
+        """A stop signal: the first begins the shutdown (zero velocity first); a second one
+        during it ends the process at once, after one more zero (bounded)."""
+        name = signal.Signals(sig).name
+        if self._shutdown_done:
+            log.info("%s after the shutdown: nothing left to stop", name)
+            return
+        if self._signalled is None:
+            self._signalled = name
+            self.request_stop(name)
+            return
+        log.warning("%s during the shutdown (after %s): exiting now", name, self._signalled)
+        self.governor.halt()
+        self.exit_code = 1
+        backstop = threading.Timer(FORCED_EXIT_S, _exit_now, (1,))
+        backstop.daemon = True
+        backstop.start()  # even if the event loop is stuck
+        self._forced = asyncio.get_running_loop().create_task(self._last_zero_and_exit())
+
+    async def _last_zero_and_exit(self) -> None:
+        zero_sent = await self.governor.final_zero(FORCED_ZERO_S)
+        await self.bounded(self.base.close(), FORCED_ZERO_S, "base.close")
+        with contextlib.suppress(Exception):
+            self.events.emit("stopped", exit_code=1, forced=True, zero_sent=zero_sent)
+            self.events.close()
+        _exit_now(1)
 
     # -- between the parts ------------------------------------------------------
     def _odometry(self) -> Pose2D:
@@ -384,7 +439,7 @@ class App:
             f"{self.bad_frames} bad | perception {stats.processed} done, "
             f"{stats.mean_latency_s * 1e3:.1f} ms, {stats.errors} errors | "
             f"people {people}, {self.people_seen.summary()} | "
-            f"motion {self.governor.reason}, {self.governor.sent} commands, "
+            f"motion {self.governor.status_text}, {self.governor.sent} commands, "
             f"{self.governor.errors} errors | said {self.spoken}"
             + (f" | {self.recorder.status_segment()}" if self.recorder is not None else "")
             + (f" | base {base_link}" if base_link is not None else "")

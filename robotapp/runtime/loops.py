@@ -1,8 +1,10 @@
 """The tasks of one run, each a loop on the event loop (the App starts and cancels them).
 
 - :func:`camera_loop`: frames into the latest-frame mailbox (the camera interface has
-  checked each one), and to the recorder when recording (it only queues them); a failing
-  camera is restarted with backoff, never ends the run.
+  checked each one), each one's stamp to the governor (its frame deadline), and to the
+  recorder when recording (it only queues them); a failing camera is restarted with
+  backoff, never ends the run. A stream that ends without one usable frame since the
+  camera (re)started is a failure (exit status 1).
 - :func:`behavior_loop`: for each new estimate, the behaviour's Decision: its velocity to
   the governor, its events to the event log, its prompts to the speech queue.
 - :func:`speech_loop`: prompts to the speaker, one at a time; a failing speaker is logged.
@@ -34,15 +36,21 @@ async def camera_loop(app: App) -> None:
     recorder = app.recorder
     record_failures = LimitedLogger(log, first=3)
     while True:
+        delivered = 0  # usable frames since the camera (re)started
         try:
             async for frame in app.camera:
+                app.governor.frame_arrived(frame.stamp)
                 app.mailbox.put(frame)
                 app.frames += 1
+                delivered += 1
                 if recorder is not None:
                     _record(app, recorder, frame, record_failures)
                 failures = 0
                 app.camera_state = "ok"
-            app.request_stop("camera stream ended")
+            if delivered:
+                app.request_stop("camera stream ended")
+            else:
+                _no_usable_frame(app)
             return
         except Exception as exc:  # any camera failure: restart it, never end the loop
             failures += 1
@@ -60,8 +68,24 @@ async def camera_loop(app: App) -> None:
             await app.clock.sleep(delay)
             try:
                 await app.camera.start()
+                app.governor.camera_started(app.camera.nominal_fps)
             except Exception as start_exc:
                 log.error("camera restart failed: %s", start_exc)
+
+
+def _no_usable_frame(app: App) -> None:
+    """The stream ended without one usable frame: a failure, saying what was wrong."""
+    stats = app.camera.stats
+    if stats.bad_frames:
+        reasons = ", ".join(f"{n} {reason}" for reason, n in stats.bad_reasons.most_common(3))
+        every = "all " if app.frames == 0 else ""  # else some came before a restart
+        why = f"{every}{stats.bad_frames} frames unusable: {reasons}"
+    else:
+        why = "the source gave no frame at all"
+    log.error("camera stream ended without one usable frame (%s)", why)
+    app.events.emit("camera_unusable", why=why)
+    app.camera_state = "no usable frame"
+    app.request_stop(f"camera stream ended without one usable frame ({why})", 1)
 
 
 def _record(app: App, recorder: FrameRecorder, frame: DepthFrame, failures: LimitedLogger) -> None:
