@@ -188,7 +188,8 @@ def tracker_config(params: str | None = None, base: TrackerConfig | None = None)
     """The evaluation's tracker options: ``base`` (default: the ``[tracking]`` defaults)
     with ``params`` as its parameter file; without ``params``, ``base.params`` where set,
     else :data:`DEFAULT_TRACKING_PARAMS` where that file exists, else "" (the tracker's
-    generic defaults)."""
+    generic defaults). The chosen file is loaded once here, so one that cannot be used
+    raises :class:`ParamsError` (a ValueError naming the file and key) before any work."""
     base = base or TrackerConfig()
     if params:
         chosen = str(params)
@@ -196,6 +197,8 @@ def tracker_config(params: str | None = None, base: TrackerConfig | None = None)
         chosen = base.params
     else:
         chosen = str(DEFAULT_TRACKING_PARAMS) if DEFAULT_TRACKING_PARAMS.is_file() else ""
+    if chosen:
+        TrackingParams.load(chosen)  # a file that cannot be used: ParamsError naming it, now
     return dataclasses.replace(base, params=chosen)
 
 
