@@ -743,7 +743,7 @@ def test_the_real_kinect_v1_frames_import(
 ) -> None:
     folder = REALDATA / name
     if not folder.is_dir():
-        pytest.skip(f"{folder} is not here")
+        pytest.skip(f"real-data check: {folder} (developer data, not in the repository) is absent")
     words = ["--camera", "kinect1", "--mount", "auto", *(["--fps", fps] if fps else [])]
     out = tmp_path / name
     assert robotapp_import(str(folder), "-o", str(out), *words) == 0
