@@ -190,3 +190,40 @@ def test_the_app_records_its_view_and_serves_it(tmp_path: Path) -> None:
     written = next(e for e in lines if e["event"] == "video")
     assert Path(written["path"]) == video and video.stat().st_size > 10_000
     assert sum(1 for _ in iio.imiter(video)) == written["frames"] > 0
+
+
+@pytest.mark.parametrize("host", ["0.0.0.0", "::", "192.168.0.10", "robot.local"])
+def test_a_host_beyond_loopback_needs_allow_remote(host: str) -> None:
+    with pytest.raises(ValueError, match="allow_remote = true"):
+        ViewConfig(live=True, host=host)
+    ViewConfig(live=True, host=host, allow_remote=True)  # said explicitly: allowed
+    ViewConfig(live=False, host=host)  # nothing served: nothing to allow
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "127.0.1.1", "localhost", "::1", "[::1]"])
+def test_loopback_hosts_need_nothing(host: str) -> None:
+    ViewConfig(live=True, host=host)
+
+
+def test_serving_beyond_loopback_logs_who_can_see_it(caplog: pytest.LogCaptureFixture) -> None:
+    live = LiveView(ViewConfig(live=True, host="0.0.0.0", port=0, allow_remote=True))
+    with caplog.at_level("WARNING", logger="robotapp.view"):
+        live.start()
+        try:
+            warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+        finally:
+            live.stop()
+    assert any("beyond this machine" in w and "anyone" in w for w in warnings), warnings
+
+
+def test_check_config_refuses_a_remote_view_without_allow_remote() -> None:
+    import subprocess
+    import sys
+
+    args = [sys.executable, "-m", "robotapp", "check-config", "config/dry-run.toml"]
+    args += ["--set", "view.live=true", "--set", "view.host=0.0.0.0"]
+    root = Path(__file__).resolve().parents[1]
+    result = subprocess.run(args, cwd=root, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "[view] host" in result.stderr + result.stdout
+    assert "allow_remote" in result.stderr + result.stdout

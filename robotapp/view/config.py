@@ -7,9 +7,22 @@ or drawn). docs/view.md says what they show and how to connect or open them.
 
 from __future__ import annotations
 
+import ipaddress
 from dataclasses import dataclass
 
 from robotapp.common.options import option
+
+
+def is_loopback(host: str) -> bool:
+    """True for an address only this machine reaches: ``localhost``, 127.0.0.0/8, ``::1``.
+    Any other name or address (``0.0.0.0`` included) reaches beyond it."""
+    name = host.strip().strip("[]")
+    if name.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
 
 
 @dataclass
@@ -24,7 +37,13 @@ class ViewConfig:
     host: str = option(
         "127.0.0.1",
         "address the live view listens on: loopback by default (an SSH tunnel reaches it); "
-        '"0.0.0.0" serves every network the robot is on',
+        '"0.0.0.0" serves every network the robot is on (needs allow_remote = true)',
+    )
+    allow_remote: bool = option(
+        False,
+        "allow the live view on an address other networks reach (a host other than loopback): "
+        "everyone who can reach it sees the depth images, the people tracked and the map, "
+        "without a password",
     )
     port: int = option(8765, "TCP port of the live view (0: any free port)", min=0, max=65535)
     rate_hz: float = option(
@@ -56,5 +75,12 @@ class ViewConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.host, str) or not self.host.strip():
             raise ValueError(f"host must be an address, got {self.host!r}")
+        if self.live and not self.allow_remote and not is_loopback(self.host):
+            raise ValueError(
+                f"host = {self.host!r} serves the live view beyond this machine, to anyone "
+                "who can reach it (depth images, people, map; no password): set "
+                "allow_remote = true to allow that, or keep the loopback default and use an "
+                "SSH tunnel"
+            )
         if self.mcap and not str(self.mcap).endswith(".mcap"):
             raise ValueError(f"mcap must name a .mcap file, got {self.mcap!r}")

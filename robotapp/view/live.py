@@ -51,7 +51,7 @@ from robotapp.behaviors.guidance import GuidanceConfig
 from robotapp.behaviors.navigation import NavigationConfig
 from robotapp.common.classes import CLASSES
 from robotapp.perception.detection.encoding import jet_encode
-from robotapp.view.config import ViewConfig
+from robotapp.view.config import ViewConfig, is_loopback
 from robotapp.view.draw import ViewStyle, draw_view
 from robotapp.view.errors import MissingExtraError
 from robotapp.view.frame import ViewFrame
@@ -197,6 +197,14 @@ class LiveView:
         self._thread.start()
         if self._server is not None:
             log.info("live view: ws://%s:%d (Foxglove)", self.config.host, self.port)
+            if not is_loopback(self.config.host):
+                log.warning(
+                    "live view: served on %s:%d beyond this machine ([view] allow_remote): "
+                    "anyone on a network that reaches this port sees the depth images, the "
+                    "people tracked and the map, without a password",
+                    self.config.host,
+                    self.port,
+                )
         if self._mcap is not None:
             log.info("live view: recording to %s (MCAP)", self._mcap.path)
 
