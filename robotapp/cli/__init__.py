@@ -14,6 +14,7 @@
 - ``view``: draw what the robot sees and decides, frame by frame, into a video (extra 'view').
 - ``detect RECORDING --out RESULTS.jsonl``: offline perception, one JSON line per frame.
 - ``import SOURCE -o RECORDING``: a ROS bag or a folder of depth images into a recording.
+- ``check-real DIR``: the detector and tracker on real depth frames, against the goals.
 - ``dataset synth``: random simulated scenes into train/val/test splits.
 - ``--version``: the version.
 
@@ -35,6 +36,7 @@ from robotapp import __version__
 from robotapp.cli import (
     bench,
     check_config,
+    check_real,
     config,
     dataset,
     detect,
@@ -65,6 +67,7 @@ COMMANDS = (
     view,
     detect,
     import_cmd,
+    check_real,
     dataset,
 )
 _BY_NAME = {command.NAME: command for command in COMMANDS}

@@ -5,11 +5,14 @@ Detection (paper III-A and III-B), :meth:`ProposalPipeline.run`: the depth regio
 proposals and the corridor's clearance
 (:func:`~robotapp.perception.detection.proposals.propose`: back-projection, ground
 removal, clustering, templates T1..T5 with 5 l ROIs per segment or the dense sliding
-window baseline; clearance c = min { x : p in C } of the non-ground points) -> jet colour
-encoding as the model's metadata says (:meth:`Detector.encode`) -> Fast R-CNN scoring
+window baseline; clearance c = min { x : p in C } of the non-ground points) -> the depth
+re-projected into the model's canonical camera (skipped for a frame of that camera,
+:mod:`~robotapp.perception.detection.canonical`) and jet colour encoded as the model's
+metadata says (:meth:`Detector.encode`) -> Fast R-CNN scoring
 with onnxruntime, per-segment vote, threshold, NMS, and each detection's body centre
 X = (u - cx) d / fx, Y = (v - cy) d / fy, Z = d in the camera and world frames
-(:meth:`Detector.detect`). No state: a :class:`PipelineResult` with per-stage timings.
+(:meth:`Detector.detect`; boxes in the frame's own pixels). No state: a
+:class:`PipelineResult` with per-stage timings.
 
 Tracking (paper III-C), :meth:`ProposalPipeline.track`: the result's detections through
 the tracker (Kalman filter, Hungarian association and class HMM per person,
@@ -146,7 +149,7 @@ class ProposalPipeline:
         detections: list[Detection] = []
         if len(found.rois):
             tick = perf_counter()
-            image, source = self.detector.encode(frame.depth)
+            image, source = self.detector.encode(frame.depth, frame.intrinsics)
             times.ms["encoding"] = _ms(tick)
             tick = perf_counter()
             detections = self.detector.detect(

@@ -26,7 +26,9 @@ Per label L with point set P_L (n = |P_L|, base-frame points q, pixels (u, v)):
 centroid_optical = mean p, centroid_base = mean q, footprint_base = mean (q_x, q_y),
 height_m = max q_z (the floor being z_base = 0), pixel_box = (min u - 0.5,
 min v - 0.5, max u + 0.5, max v + 0.5) (pixel u covers [u - 0.5, u + 0.5)),
-n_points = n. Kept if n >= :func:`min_points` at the centroid's depth,
+n_points = n. Kept if n >= :func:`min_points` at the centroid's depth (the counts are
+stated for the Kinect v2 qHD's focal length and scaled to the frame's camera by
+:func:`for_camera`),
 ``min_height_m`` <= height_m <= ``max_height_m`` and the footprint extent (the
 longest side of the footprint's bounding rectangle along its principal axes: for
 "dbscan" over the points from the 2nd to the 98th percentile, for "grid" over the
@@ -41,7 +43,7 @@ index = position in the list.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import open3d as o3d
@@ -73,6 +75,9 @@ class ClusterConfig:
     attach_m: float = 0.5
     attach_below_m: float = 1.1
     wall_min_length_m: float = 1.5
+    #: the focal length (px) ``min_points`` and ``min_cell_points`` are stated for: the
+    #: Kinect v2 registered qHD's; :func:`for_camera` scales them to another camera
+    counts_focal_px: float = 540.686
     wall_band_m: float = 0.15
 
     def __post_init__(self) -> None:
@@ -141,6 +146,21 @@ def _extent(xy: np.ndarray) -> float:
     lo, hi = int(0.02 * (n - 1)), int(np.ceil(0.98 * (n - 1)))
     part = np.partition(proj, (lo, hi), axis=0)
     return float((part[hi] - part[lo]).max())
+
+
+def for_camera(config: ClusterConfig, fx: float, fy: float) -> ClusterConfig:
+    """``config`` with its point counts for a camera of focal lengths fx, fy (px): a
+    surface at depth z covers fx fy A / z^2 pixels, so each count scales by
+    k = fx fy / counts_focal_px^2 (``min_points`` k, ``min_cell_points`` max(1, round(6 k)));
+    ``config`` itself when k = 1 (the Kinect v2 qHD)."""
+    k = fx * fy / config.counts_focal_px**2
+    if abs(k - 1.0) < 1e-9:
+        return config
+    return replace(
+        config,
+        min_points=max(1, round(config.min_points * k)),
+        min_cell_points=max(1, round(config.min_cell_points * k)),
+    )
 
 
 def min_points(config: ClusterConfig, z: np.ndarray) -> np.ndarray:

@@ -2,8 +2,11 @@
 
 Pipeline of :meth:`Detector.detect`:
 
-1. :meth:`Detector.score` - resize the colour image to the model's input, scale the
-   ROIs, run the network in chunks, decode the per-class box deltas, clip.
+1. :meth:`Detector.encode` - the depth re-projected into the model's canonical camera
+   (:mod:`~robotapp.perception.detection.canonical`; skipped when the frame's camera is
+   it), nearest-resized to the model's input and jet-encoded; :meth:`Detector.score` -
+   the ROIs (the frame's pixels) mapped into the input the same way, the network run in
+   chunks, the per-class box deltas decoded in the frame's pixels, clipped.
 2. :func:`decide` - the paper's test-time procedure (pure function): class of a
    proposal = argmax of its scores; class of a segment = the class most of its
    5*l proposals voted for; the segment's detection = its best-scoring proposal of
@@ -44,6 +47,7 @@ from robotapp.common.geometry import (
     world_from_base,
 )
 from robotapp.common.types import CameraMount, Intrinsics, Pose2D
+from robotapp.perception.detection.canonical import CanonicalMap, InputGeometry, same_camera
 from robotapp.perception.detection.encoding import jet_encode
 from robotapp.perception.detection.model_meta import ENCODINGS, ModelError, ModelMeta
 from robotapp.perception.detection.types import Detection, RoiSet, Segment
@@ -304,6 +308,7 @@ class Detector:
         self.meta.check_against(config)
         self._mean = np.asarray(self.meta.pixel_mean, np.float32)
         self._scale = np.asarray(self.meta.pixel_scale, np.float32)
+        self._map: CanonicalMap | None = None  # the last frame camera's (:meth:`encode`)
 
     def preprocess(self, image_rgb: np.ndarray) -> np.ndarray:
         """(H, W, 3) uint8 -> (1, 3, H_in, W_in) float32: nearest resize to the model
@@ -314,44 +319,79 @@ class Detector:
         x = (small.astype(np.float32) - self._mean) * self._scale
         return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
 
-    def encode(self, depth: np.ndarray) -> tuple[np.ndarray, tuple[int, int] | None]:
+    def encode(
+        self, depth: np.ndarray, intrinsics: Intrinsics | None = None
+    ) -> tuple[np.ndarray, InputGeometry | tuple[int, int] | None]:
         """The colour-encoded depth image this model scores, as its metadata says, and the
-        ``source_size`` to pass to :meth:`score` with it (None: the image is at
-        depth-image resolution). "jet-minmax": jet over the image's own min and max;
-        "jet-fixed": jet over the model's fixed range, of the depth already nearest-resized
-        to the model's input (the same pixels as resizing the encoded image)."""
+        ``source_size`` to pass to :meth:`score` with it (how ``depth``'s pixels lie in the
+        network input).
+
+        ``intrinsics`` (the frame's camera) other than the model's canonical camera
+        (:attr:`ModelMeta.canonical_camera`): the depth is first re-projected into the
+        canonical camera (:class:`~robotapp.perception.detection.canonical.CanonicalMap`:
+        nearest sample, 0 outside the frame's view, never stretched) and ``source_size`` is
+        that map's :class:`InputGeometry`. The canonical camera itself, or None (the depth
+        taken as already in it, as before the canonical camera): no resampling, the
+        depth-image size (or None) as ``source_size``. "jet-minmax": jet over the image's
+        own min and max; "jet-fixed": jet over the model's fixed range, of the depth
+        already nearest-resized to the model's input (the same pixels as resizing the
+        encoded image)."""
         meta = self.meta
-        if meta.encoding == "jet-minmax":
-            return jet_encode(depth, mode="minmax"), None
         lo, hi = tuple(meta.encoding_range_m or (0.5, 8.0))
-        small = resize_nearest(depth, meta.input_height, meta.input_width)
-        return jet_encode(small, mode="fixed", min_m=lo, max_m=hi), depth.shape[:2]
+        mapping = self._canonical_map(intrinsics)
+        if mapping is None:
+            if meta.encoding == "jet-minmax":
+                return jet_encode(depth, mode="minmax"), None
+            small = resize_nearest(depth, meta.input_height, meta.input_width)
+            return jet_encode(small, mode="fixed", min_m=lo, max_m=hi), depth.shape[:2]
+        geometry = mapping.input_geometry(meta.input_height, meta.input_width)
+        if meta.encoding == "jet-minmax":
+            return jet_encode(mapping.resample(depth), mode="minmax"), geometry
+        small = mapping.resample_to_input(depth, meta.input_height, meta.input_width)
+        return jet_encode(small, mode="fixed", min_m=lo, max_m=hi), geometry
+
+    def _canonical_map(self, intrinsics: Intrinsics | None) -> CanonicalMap | None:
+        """The map from ``intrinsics`` into the canonical camera; None when there is
+        nothing to map (None, or the canonical camera itself). Kept for the last camera."""
+        if intrinsics is None or same_camera(intrinsics, self.meta.canonical_camera):
+            return None
+        if self._map is None or self._map.source != intrinsics:
+            self._map = CanonicalMap(intrinsics, self.meta.canonical_camera)
+        return self._map
 
     def score(
-        self, image_rgb: np.ndarray, rois: RoiSet, source_size: tuple[int, int] | None = None
+        self,
+        image_rgb: np.ndarray,
+        rois: RoiSet,
+        source_size: InputGeometry | tuple[int, int] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Network outputs for ``rois`` on ``image_rgb`` (the colour-encoded depth image,
-        uint8 (H, W, 3) at depth-image resolution; ROIs in its pixels). With
-        ``source_size`` = (H, W), ``image_rgb`` is already at the model's input size
-        (encoded from the nearest-resized depth, which gives the same pixels as
-        resizing the encoded image) and (H, W) is the depth image's size.
+        uint8 (H, W, 3), nearest-resized to the input if it is not at its size; ROIs in
+        pixels of the depth image). ``source_size``: None = the depth image is
+        ``image_rgb``'s size; (H, W) = ``image_rgb`` is at the model's input size
+        (encoded from the nearest-resized depth, which gives the same pixels as resizing
+        the encoded image) and (H, W) is the depth image's size; an
+        :class:`InputGeometry` (:meth:`encode` through the canonical camera) = how the
+        depth image's pixels lie in the input.
 
-        ROIs are scaled to the input by sx = W_in / W, sy = H_in / H and run in chunks
-        of ``max_rois_per_batch``. Returns ``scores`` (R, 6) float32 and ``boxes``
-        (R, 6, 4) float32 per class, decoded (module docstring) in depth-image pixels
-        and clipped to [0, W] x [0, H].
+        ROIs go to the input by the geometry (a resize: sx = W_in / W, sy = H_in / H) and
+        run in chunks of ``max_rois_per_batch``. Returns ``scores`` (R, 6) float32 and
+        ``boxes`` (R, 6, 4) float32 per class, decoded (module docstring) in depth-image
+        pixels and clipped to [0, W] x [0, H].
         """
-        h, w = source_size if source_size is not None else image_rgb.shape[:2]
+        if isinstance(source_size, InputGeometry):
+            geometry = source_size
+        else:
+            h, w = source_size if source_size is not None else image_rgb.shape[:2]
+            geometry = InputGeometry.resize(h, w, self.meta.input_height, self.meta.input_width)
         boxes_px = np.asarray(rois.boxes, np.float32).reshape(-1, 4)
         r = boxes_px.shape[0]
         if r == 0:
             return np.zeros((0, N_CLASSES), np.float32), np.zeros((0, N_CLASSES, 4), np.float32)
         image = self.preprocess(image_rgb)
-        sx = self.meta.input_width / w
-        sy = self.meta.input_height / h
         net_rois = np.empty((r, 5), np.float32)
         net_rois[:, 0] = 0.0
-        net_rois[:, 1:] = boxes_px * np.array([sx, sy, sx, sy], np.float32)
+        net_rois[:, 1:] = geometry.to_input(boxes_px)
         scores = np.empty((r, N_CLASSES), np.float32)
         deltas = np.empty((r, 4 * N_CLASSES), np.float32)
         step = self.config.max_rois_per_batch
@@ -362,9 +402,17 @@ class Detector:
             scores[a : a + step] = s
             deltas[a : a + step] = d
         boxes = decode_deltas(boxes_px, deltas, self.meta.bbox_means, self.meta.bbox_stds)
-        boxes[..., 0::2] = np.clip(boxes[..., 0::2], 0.0, w)
-        boxes[..., 1::2] = np.clip(boxes[..., 1::2], 0.0, h)
+        boxes[..., 0::2] = np.clip(boxes[..., 0::2], 0.0, geometry.width)
+        boxes[..., 1::2] = np.clip(boxes[..., 1::2], 0.0, geometry.height)
         return scores, boxes.astype(np.float32)
+
+    def score_depth(
+        self, depth: np.ndarray, intrinsics: Intrinsics, rois: RoiSet
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`encode` then :meth:`score`: the network's outputs for ``rois`` (pixels of
+        ``depth``, a frame of camera ``intrinsics``) on that depth frame."""
+        image, source = self.encode(depth, intrinsics)
+        return self.score(image, rois, source)
 
     def detect(
         self,
@@ -374,7 +422,7 @@ class Detector:
         to_world: Callable[[np.ndarray], np.ndarray],
         intrinsics: Intrinsics,
         distance_for_box: Callable[[np.ndarray], float | None] | None = None,
-        source_size: tuple[int, int] | None = None,
+        source_size: InputGeometry | tuple[int, int] | None = None,
     ) -> list[Detection]:
         """Detections of one frame (paper III-B), highest score first (``source_size``:
         see :meth:`score`).

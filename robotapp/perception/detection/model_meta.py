@@ -28,6 +28,15 @@ trained:
 ``bbox_normalization`` JSON ``{"means": [4 floats], "stds": [4 floats]}``
 ``trained``           ``"true"`` or ``"false"``
 ``description``       free text
+``camera``            optional: JSON ``{"width", "height", "fx", "fy", "cx", "cy"}``,
+                      the canonical camera: the pinhole the training images were
+                      rendered with, before their resize to the input. Every frame
+                      is re-projected into it (:mod:`.canonical`). Absent (models
+                      made before the key, such as the shipped one): the training
+                      world's sensor, Kinect v2 registered qHD 960x540, fx = fy =
+                      540.686, cx 479.75, cy 269.75 (:data:`DEFAULT_CAMERA`;
+                      ``robotapp/world/spec.py`` ``SensorSpec``), which every model of
+                      this project so far was trained on
 ====================  ==========================================================
 """
 
@@ -42,6 +51,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from robotapp.common.classes import CLASSES
+from robotapp.common.types import Intrinsics
 
 FORMAT = "fast-rcnn-v1"
 #: Fast R-CNN's box-delta normalisation (the defaults a trained model records).
@@ -51,6 +61,10 @@ ENCODINGS = ("jet-fixed", "jet-minmax")
 INPUT_NAMES = ("image", "rois")
 OUTPUT_NAMES = ("scores", "deltas")
 N_CLASSES = len(CLASSES)
+#: The canonical camera of a model without the ``camera`` key: the simulated world's sensor
+#: (Kinect v2 registered qHD), on which the training renders every image.
+DEFAULT_CAMERA = Intrinsics.kinect2_qhd()
+CAMERA_KEYS = ("width", "height", "fx", "fy", "cx", "cy")
 
 _REQUIRED_KEYS = (
     "robotapp.format",
@@ -101,6 +115,31 @@ def _floats(value: Any, n: int, key: str) -> tuple[float, ...]:
     return tuple(float(v) for v in value)
 
 
+def camera_json(camera: Intrinsics) -> str:
+    """The ``camera`` metadata value of ``camera``."""
+    return json.dumps({k: getattr(camera, k) for k in CAMERA_KEYS})
+
+
+def _camera(raw: str) -> Intrinsics:
+    """The ``camera`` metadata value: an object of the six keys, sizes positive integers,
+    fx and fy > 0, all finite."""
+    try:
+        value = json.loads(raw)
+    except (json.JSONDecodeError, TypeError) as exc:
+        raise ModelError(f"model metadata 'camera' is not valid JSON: {raw!r}") from exc
+    if not isinstance(value, dict) or set(value) != set(CAMERA_KEYS):
+        raise ModelError(f"model metadata 'camera' must have exactly {list(CAMERA_KEYS)}: {raw!r}")
+    w, h = value["width"], value["height"]
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in (w, h)):
+        raise ModelError(
+            f"model metadata 'camera' width and height must be positive integers: {raw!r}"
+        )
+    k = _floats([value[n] for n in ("fx", "fy", "cx", "cy")], 4, "camera")
+    if min(k[:2]) <= 0.0:
+        raise ModelError(f"model metadata 'camera' fx and fy must be > 0: {raw!r}")
+    return Intrinsics(w, h, *k)
+
+
 def _positive_int(props: Mapping[str, str], key: str) -> int:
     raw = props[key]
     try:
@@ -128,6 +167,15 @@ class ModelMeta:
     description: str
     classes: tuple[str, ...] = CLASSES
     format: str = FORMAT
+    #: the canonical camera (None: the key is absent; :attr:`canonical_camera` is then
+    #: :data:`DEFAULT_CAMERA`)
+    camera: Intrinsics | None = None
+
+    @property
+    def canonical_camera(self) -> Intrinsics:
+        """The camera every frame is re-projected into: ``camera``, else
+        :data:`DEFAULT_CAMERA`."""
+        return self.camera if self.camera is not None else DEFAULT_CAMERA
 
     def __post_init__(self) -> None:
         # Round-trip through the string form so that a hand-built ModelMeta is checked
@@ -153,6 +201,8 @@ class ModelMeta:
         }
         if self.encoding_range_m is not None:
             props["encoding_range_m"] = json.dumps(list(self.encoding_range_m))
+        if self.camera is not None:
+            props["camera"] = camera_json(self.camera)
         return props
 
     @classmethod
@@ -214,6 +264,7 @@ class ModelMeta:
             "description": props["description"],
             "classes": tuple(classes),
             "format": fmt,
+            "camera": _camera(props["camera"]) if "camera" in props else None,
         }
 
     # -- a loaded model ------------------------------------------------------------

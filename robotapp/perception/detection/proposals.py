@@ -4,7 +4,9 @@ frame -> back-projection of every ``point_step``-th pixel, X = (u - cx) Z / fx,
 Y = (v - cy) Z / fy, Z (:func:`~robotapp.common.geometry.backproject`) -> ground removal
 (RANSAC plane n . p + d = 0, checked against the mount's calibrated floor,
 :mod:`~robotapp.perception.detection.ground`) -> Euclidean clustering of the non-ground
-points into segments (:mod:`~robotapp.perception.detection.clustering`) -> the local
+points into segments (:mod:`~robotapp.perception.detection.clustering`; its point counts
+scaled to the frame's camera, :func:`~robotapp.perception.detection.clustering.for_camera`)
+-> the local
 sliding templates T1..T5 of each segment, 5 l ROIs sized by its distance z
 (:func:`~robotapp.perception.detection.templates.local_templates`).
 
@@ -35,7 +37,7 @@ from robotapp.perception.clearance import (
     CLEARANCE_MIN_HEIGHT_NO_GROUND_M,
     optical_clearance,
 )
-from robotapp.perception.detection.clustering import ClusterConfig, cluster
+from robotapp.perception.detection.clustering import ClusterConfig, cluster, for_camera
 from robotapp.perception.detection.ground import GroundConfig, GroundResult, remove_ground
 from robotapp.perception.detection.templates import TemplateConfig, dsw_rois, local_templates
 from robotapp.perception.detection.types import RoiSet, Segment, StageTimes
@@ -95,7 +97,8 @@ def propose(
     tick = perf_counter()
     keep = ground.keep_mask
     above = points[keep]
-    segments = cluster(above, pixels[keep], mount, config.clustering)
+    clustering = for_camera(config.clustering, intrinsics.fx, intrinsics.fy)
+    segments = cluster(above, pixels[keep], mount, clustering)
     times.ms["clustering"] = _ms(tick)
     tick = perf_counter()
     clearance = _clearance(above, mount, config, CLEARANCE_MIN_HEIGHT_M)

@@ -11,9 +11,12 @@ width). A person standing at p_w is *in the field of view* when
     min_range_m <= Z <= max_range_m   and
     band + fx r / Z <= u <= W - band - fx r / Z
 
-with W the image width, band = ``edge_band_fraction`` W (the Kinect v2's registered
-qHD depth has no data in about 10 % of the width at each side) and r the body's
-half width: the whole body is inside the columns that have depth.
+with W the image width, r the body's half width, and band the columns without depth at
+that side: the whole body is inside the columns that have depth. The bands follow from
+the camera, measured on each frame (:func:`empty_side_columns`: the Kinect v2's
+registered qHD depth has none in about 10 % of the width at each side, 100 px of 960; a
+Kinect v1 or the depth camera itself has none), at least ``edge_band_fraction`` W
+(a configured floor, 0 by default).
 """
 
 from __future__ import annotations
@@ -61,6 +64,8 @@ class FieldOfView:
     max_range_m: float = 8.0
     edge_band_fraction: float = 0.0
     body_half_width_m: float = 0.25
+    #: (left, right) columns without depth measured on the frame (:func:`empty_side_columns`)
+    band_px: tuple[float, float] = (0.0, 0.0)
 
     def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(u (N,), Z (N,)) of floor points: image column and optical depth."""
@@ -76,13 +81,24 @@ class FieldOfView:
     def contains_pixels(self, u: np.ndarray, z: np.ndarray) -> np.ndarray:
         """:meth:`contains` from already projected columns ``u`` and depths ``z``."""
         width = float(self.intrinsics.width)
-        band = self.edge_band_fraction * width
+        floor = self.edge_band_fraction * width
+        left, right = max(floor, self.band_px[0]), max(floor, self.band_px[1])
         with np.errstate(divide="ignore", invalid="ignore"):
             margin = self.intrinsics.fx * self.body_half_width_m / z
             inside = (
                 (z >= self.min_range_m)
                 & (z <= self.max_range_m)
-                & (u >= band + margin)
-                & (u <= width - band - margin)
+                & (u >= left + margin)
+                & (u <= width - right - margin)
             )
         return np.asarray(inside & np.isfinite(u))
+
+
+def empty_side_columns(depth: np.ndarray) -> tuple[int, int]:
+    """(left, right): how many columns at each side of ``depth`` hold no reading (> 0) in
+    any row: the camera's blind bands (a frame with no reading at all: (0, 0), nothing
+    known). Every second row is looked at (a band is a whole column)."""
+    cols = np.flatnonzero((depth[::2] > 0).any(axis=0))
+    if cols.size == 0:
+        return 0, 0
+    return int(cols[0]), int(depth.shape[1] - 1 - cols[-1])

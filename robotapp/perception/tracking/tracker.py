@@ -58,7 +58,11 @@ from robotapp.common.geometry import rot_2d, world_from_optical
 from robotapp.common.options import option
 from robotapp.common.types import DepthFrame
 from robotapp.perception.detection.types import Detection
-from robotapp.perception.tracking.field_of_view import FieldOfView, FloorProjector
+from robotapp.perception.tracking.field_of_view import (
+    FieldOfView,
+    FloorProjector,
+    empty_side_columns,
+)
 from robotapp.perception.tracking.params import (
     TrackingParams,
     generic_params,
@@ -114,9 +118,10 @@ class TrackerConfig:
         8.0, "field of view: farthest depth at which people are detected", min=0.1
     )
     edge_band_fraction: float = option(
-        0.104,
-        "field of view: fraction of the image width without depth at each side "
-        "(Kinect v2 registered qHD: 0.104; 0 for a camera without bands)",
+        0.0,
+        "field of view: at least this fraction of the image width at each side is out of "
+        "view; the columns without depth at the sides are measured on each frame (the "
+        "Kinect v2 registered qHD's bands: 100 px of 960), so 0 follows the camera",
         min=0.0,
         max=0.45,
     )
@@ -377,7 +382,7 @@ class Tracker:
         c = self.config
         return FieldOfView(
             frame.intrinsics, frame.mount, frame.odom, c.min_range_m, c.max_range_m,
-            c.edge_band_fraction, c.body_half_width_m,
+            c.edge_band_fraction, c.body_half_width_m, empty_side_columns(frame.depth),
         )  # fmt: skip
 
     def _dead(self, tr: Track) -> bool:

@@ -360,7 +360,7 @@ def gather_frame(
     out.frames += 1
     if not len(rois):
         return
-    image, source = pipeline.detector.encode(frame.depth)
+    image, source = pipeline.detector.encode(frame.depth, frame.intrinsics)
     scores, boxes = pipeline.detector.score(image, rois, source)
     gt_boxes = np.array([a.box for a in annotations], np.float64).reshape(-1, 4)
     labels = label_proposals(

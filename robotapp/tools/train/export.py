@@ -23,7 +23,11 @@ behaviour changes between torch releases; the table is short, has no torch versi
 dependence, and a test checks the ONNX model against torch to 1e-4.
 
 The model carries the metadata of :mod:`robotapp.perception.detection.model_meta` plus
-``robotapp.training`` (JSON: how it was trained).
+``robotapp.training`` (JSON: how it was trained). Its ``camera`` (the canonical camera every
+frame is re-projected into) is always written: the metadata's own, else the ``camera``
+given to :func:`to_onnx`, else the simulated world's sensor
+(:data:`~robotapp.perception.detection.model_meta.DEFAULT_CAMERA`, Kinect v2 qHD), which
+the training renders use.
 """
 
 from __future__ import annotations
@@ -38,7 +42,8 @@ import torch
 from onnx import TensorProto, helper, numpy_helper
 from torch import nn
 
-from robotapp.perception.detection.model_meta import ModelMeta
+from robotapp.common.types import Intrinsics
+from robotapp.perception.detection.model_meta import DEFAULT_CAMERA, ModelMeta, camera_json
 from robotapp.tools.onnx_model import save_detector
 from robotapp.tools.train.network import ConvBN, FastRCNN, Inception
 from robotapp.tools.train.roi_align import RoIAlign
@@ -151,11 +156,17 @@ def _gemm(g: _Graph, m: nn.Linear, x: str, output: str | None = None) -> str:
 
 
 def to_onnx(
-    model: FastRCNN, meta: ModelMeta, path: str | Path, training: dict[str, Any] | None = None
+    model: FastRCNN,
+    meta: ModelMeta,
+    path: str | Path,
+    training: dict[str, Any] | None = None,
+    camera: Intrinsics | None = None,
 ) -> Path:
     """Write ``model`` (weights as they are, batch norm with its running statistics)
     as an ONNX detector with ``meta`` (its input size must be the one trained on) and
-    return the path. Checked with ``onnx.checker``; written atomically."""
+    return the path. ``camera``: the camera the training images were taken with, recorded
+    as the model's ``camera`` when ``meta`` has none (module docstring). Checked with
+    ``onnx.checker``; written atomically."""
     model = model.eval()
     h, w = meta.input_height, meta.input_width
     g = _Graph()
@@ -168,6 +179,7 @@ def to_onnx(
         g.node("Softmax", [logits], "scores", axis=1)
         _gemm(g, model.bbox, hidden, "deltas")
     props = meta.to_props()
+    props.setdefault("camera", camera_json(camera or DEFAULT_CAMERA))
     if training is not None:
         props["robotapp.training"] = json.dumps(training, sort_keys=True)
     return save_detector(
