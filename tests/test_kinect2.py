@@ -382,6 +382,8 @@ async def test_frames_come_through_with_qhd_intrinsics_and_the_mount(
     assert camera.pipeline_name == "cpu" and camera.stats.frames == 3
     assert any("packet pipeline cpu (asked for auto)" in r.getMessage() for r in caplog.records)
     assert hub.closed == hub.opened == 1  # stop() closed the device
+    # the governor's frame deadline: the fixed 30 Hz stream, never learnt from arrivals
+    assert camera.nominal_fps == 30.0
 
 
 async def test_a_device_that_stops_delivering_is_reopened_with_backoff(

@@ -16,7 +16,7 @@ from robotapp.drivers.clock import MonotonicClock
 from robotapp.drivers.errors import DriverError
 from robotapp.drivers.playback import depth_png
 from robotapp.drivers.playback import recording as rec
-from robotapp.drivers.playback.camera import PlaybackCamera
+from robotapp.drivers.playback.camera import BAD_RUN_SHOWN, PlaybackCamera
 from robotapp.drivers.playback.config import PlaybackCameraConfig
 from robotapp.drivers.playback.recording import RecordingWriter
 
@@ -269,3 +269,65 @@ async def test_missing_or_malformed_recording_fails_at_start(tmp_path: Path) -> 
 async def test_frames_before_start_is_an_error(good_recording: Path) -> None:
     with pytest.raises(DriverError, match="before start"):
         await _collect(_camera(good_recording))
+
+
+async def test_the_recorded_pace_says_the_recordings_own_rate(tmp_path: Path) -> None:
+    """nominal_fps: speed / the median recorded interval (a gap and a burst do not move it;
+    recording.json's fps does not either), None with the fast pace and before start()."""
+    stamps = [0.0, 0.05, 0.1, 0.15, 0.2, 1.2, 1.25, 1.26, 1.31, 1.36]  # a 1 s gap, a burst
+    with RecordingWriter(tmp_path / "r", INTR, MOUNT, fps=12.0, source="test") as writer:
+        for k, stamp in enumerate(stamps):
+            writer.write(_depth(k), stamp=stamp)
+    recorded = _camera(tmp_path / "r", pace="recorded", speed=2.0)
+    assert recorded.nominal_fps is None
+    await recorded.start()
+    assert recorded.nominal_fps == pytest.approx(2.0 / 0.05)
+    fast = _camera(tmp_path / "r", pace="fast")
+    await fast.start()
+    assert fast.nominal_fps is None
+    one = _make(tmp_path / "one", frames=1)  # no interval: recording.json's fps
+    single = _camera(one, pace="recorded", speed=0.5)
+    await single.start()
+    assert single.nominal_fps == pytest.approx(FPS * 0.5)
+
+
+async def test_a_run_of_bad_frames_is_logged_by_its_first_frames_and_one_sum(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A lone bad frame is named; a run of 7 in a row: its first BAD_RUN_SHOWN named, then
+    one line with the count and the range when it ends (also at the end of a pass); a
+    later loop's repeats at debug level only, the sum too."""
+    path = _make(tmp_path / "runs", frames=16)
+    for k in [1, *range(4, 11), *range(12, 16)]:
+        (path / f"depth/{k:06d}.png").write_bytes(b"not a png")
+    camera = _camera(path, pace="fast", loop=True)
+    caplog.set_level(logging.DEBUG, logger="robotapp.drivers.playback")
+    await camera.start()
+    frames = await _collect(camera, limit=2 * 4)  # two passes of 4 usable frames
+    assert [f.source_stamp for f in frames] == [_stamp(k) for k in (0, 2, 3, 11)] * 2
+    lines = [(r.levelname, r.getMessage()) for r in caplog.records if "skip" in r.getMessage()]
+    first_pass = [(level, text.split(",")[0]) for level, text in lines[:9]]
+    assert first_pass == [
+        ("WARNING", "skipping frame 1"),
+        ("WARNING", "skipping frame 4"),
+        ("WARNING", "skipping frame 5"),
+        ("WARNING", "skipping frame 6"),
+        ("WARNING", "skipped 7 frames in a row"),
+        ("WARNING", "skipping frame 12"),
+        ("WARNING", "skipping frame 13"),
+        ("WARNING", "skipping frame 14"),
+        ("WARNING", "skipped 4 frames in a row"),  # at the end of the pass
+    ]
+    assert (
+        lines[4][1]
+        == f"skipped 7 frames in a row, frames 4 to 10 ({BAD_RUN_SHOWN} logged one by one)"
+    )
+    assert "unreadable PNG" in lines[0][1] and "000001.png" in lines[0][1]
+    assert lines[8][1].endswith("frames 12 to 15 (3 logged one by one)")
+    later = lines[9:]
+    assert later and all(level == "DEBUG" for level, _ in later)
+    assert (
+        "DEBUG",
+        f"skipped 7 frames in a row, frames 4 to 10 ({BAD_RUN_SHOWN} logged one by one)",
+    ) in later
+    assert camera.stats.bad_frames == 12 + 8  # the second pass read up to frame 11

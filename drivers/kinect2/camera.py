@@ -105,6 +105,10 @@ def _describe(exc: BaseException) -> str:
     return str(exc) if isinstance(exc, DriverError) else f"{type(exc).__name__}: {exc}"
 
 
+#: The Kinect v2 depth stream's fixed rate.
+KINECT2_DEPTH_FPS = 30.0
+
+
 class Kinect2Camera(DepthCamera):
     """A Kinect v2 through pylibfreenect2 (see the module docstring)."""
 
@@ -137,6 +141,14 @@ class Kinect2Camera(DepthCamera):
 
     def set_odometry_source(self, source: Callable[[], Pose2D]) -> None:
         self.odom_source = source
+
+    @property
+    def nominal_fps(self) -> float:
+        """30: the Kinect v2's depth stream runs at a fixed 30 Hz (libfreenect2 has no other
+        mode), so the governor expects a frame every 1/30 s rather than learning the rate
+        from frames that arrive (a device that drops most frames must not look like a slow
+        one)."""
+        return KINECT2_DEPTH_FPS
 
     @property
     def status_text(self) -> str | None:

@@ -9,7 +9,10 @@ Contract, beyond :class:`~robotapp.drivers.camera.DepthCamera`'s:
 - A frame that cannot be used (missing, unreadable or wrongly sized PNG, or one
   that fails :func:`~robotapp.common.types.depth_problem`, e.g. all zero) is skipped: it is
   counted in ``stats`` by reason and logged as a warning on ``robotapp.drivers.playback``
-  naming the file (in later loops at debug level only), and playback goes on.
+  naming the file (in later loops at debug level only), and playback goes on. A run of
+  bad frames in a row is logged one by one for its first ``BAD_RUN_SHOWN`` frames (then
+  one in ``BAD_RUN_EVERY``) and summed up in one line when it ends (how many, from which
+  frame to which), so a damaged stretch never floods the journal.
 - A frame's ``seq`` counts the frames this camera has emitted (from 0, across
   loops and restarts), ``stamp`` is ``clock.now()`` when it is emitted, and
   ``source_stamp`` is the recorded stamp.
@@ -20,6 +23,12 @@ Contract, beyond :class:`~robotapp.drivers.camera.DepthCamera`'s:
   ``loop``, each pass continues the schedule: its first frame comes one frame
   period (1 / fps) after the previous pass's last. Bad frames still take their
   time slot. ``pace = "fast"``: frames as fast as the consumer takes them.
+- ``nominal_fps`` (after ``start()``): with ``pace = "recorded"``, ``speed`` / the median
+  interval of the recorded stamps (``speed`` x ``fps`` of ``recording.json`` for a
+  recording of one frame): the rate the schedule delivers, so the motion governor's frame
+  deadline is the recording's own and frames lost to bad files are never learnt as a
+  slower rate (one usable frame in ten must stop the robot at every gap, not become the
+  camera's rate after a few of them). None with ``pace = "fast"`` and before ``start()``.
 - A recording without one usable frame ends playback after its first pass, with an
   error logged, with or without ``loop`` (rather than spinning forever on a broken
   recording); the app then stops with exit status 1 (a stream that ended without one
@@ -38,6 +47,7 @@ from collections.abc import AsyncIterator
 
 import numpy as np
 
+from robotapp.common.limited_log import LimitedLogger
 from robotapp.common.types import DepthFrame, depth_problem
 from robotapp.drivers.camera import DepthCamera
 from robotapp.drivers.clock import Clock, sleep_unless
@@ -48,6 +58,19 @@ from robotapp.drivers.playback.recording import FrameEntry, RecordingError, Reco
 log = logging.getLogger("robotapp.drivers.playback")
 
 PACES = ("recorded", "fast")
+#: a run of bad frames in a row: this many logged one by one, then one in BAD_RUN_EVERY
+BAD_RUN_SHOWN = 3
+BAD_RUN_EVERY = 100
+
+
+def recorded_rate(reader: RecordingReader) -> float:
+    """Frames per second of the recording's stamps: 1 / the median of the positive
+    intervals between consecutive stamps (robust to a gap or a burst), or ``fps`` of
+    ``recording.json`` when there is no such interval (fewer than two frames)."""
+    stamps = np.array([entry.stamp for entry in reader.entries], dtype=np.float64)
+    intervals = np.diff(stamps)
+    intervals = intervals[intervals > 0]
+    return 1.0 / float(np.median(intervals)) if intervals.size else reader.meta.fps
 
 
 class PlaybackCamera(DepthCamera):
@@ -62,6 +85,15 @@ class PlaybackCamera(DepthCamera):
         self.reader: RecordingReader | None = None
         self._stopped = asyncio.Event()
         self._seq = 0
+        self._nominal_fps: float | None = None
+        self._bad_run = LimitedLogger(log, first=BAD_RUN_SHOWN, every=BAD_RUN_EVERY)
+        self._bad_run_start = 0  # the first frame of the run of bad frames in progress
+        self._bad_run_level = logging.DEBUG
+
+    @property
+    def nominal_fps(self) -> float | None:
+        """The recorded schedule's rate (module docstring), or None: fast pace, not started."""
+        return self._nominal_fps
 
     async def start(self) -> None:
         """Open the recording; DriverError if it is missing or malformed."""
@@ -75,6 +107,11 @@ class PlaybackCamera(DepthCamera):
             raise DriverError(f"playback camera: {exc}") from exc
         self._stopped.clear()
         meta = self.reader.meta
+        self._nominal_fps = (
+            recorded_rate(self.reader) * self.config.speed
+            if self.config.pace == "recorded"
+            else None
+        )
         log.info(
             "playing %s: %d frames at %.3g fps, pace %s%s%s",
             self.reader.path,
@@ -105,6 +142,7 @@ class PlaybackCamera(DepthCamera):
         span = entries[-1].stamp - entries[0].stamp + period  # recorded time of one pass
         t0: float | None = None  # the clock time that recorded time 0 of pass 0 maps to
         warned: set[int] = set()
+        self._bad_run.reset()
         loop_index = 0
         while not self._stopped.is_set():
             good = 0
@@ -127,6 +165,7 @@ class PlaybackCamera(DepthCamera):
                 if depth is None:
                     self._bad(entry, reason, detail, warned)
                     continue
+                self._end_bad_run(entry.index)
                 good += 1
                 frame = DepthFrame(
                     seq=self._seq,
@@ -140,6 +179,7 @@ class PlaybackCamera(DepthCamera):
                 self._seq += 1
                 self.stats.frames += 1
                 yield frame
+            self._end_bad_run(len(entries))
             if good == 0 and loop_index == 0:
                 log.error(
                     "%s: a whole pass of %d frames without one usable frame; stopping playback",
@@ -173,4 +213,19 @@ class PlaybackCamera(DepthCamera):
         self.stats.count_bad(reason)
         level = logging.DEBUG if entry.index in warned else logging.WARNING
         warned.add(entry.index)
-        log.log(level, "skipping frame %d, %s: %s", entry.index, entry.depth_file, detail)
+        if self._bad_run.count == 0:
+            self._bad_run_start, self._bad_run_level = entry.index, level
+        self._bad_run_level = max(self._bad_run_level, level)
+        self._bad_run.log(level, "skipping frame %d, %s: %s", entry.index, entry.depth_file, detail)
+
+    def _end_bad_run(self, index: int) -> None:
+        """Frame ``index`` is usable (or the pass ended there): a run of bad frames before it
+        that was not logged in full is summed up in one line."""
+        count = self._bad_run.count
+        if count > BAD_RUN_SHOWN:
+            log.log(
+                self._bad_run_level,
+                "skipped %d frames in a row, frames %d to %d (%d logged one by one)",
+                *(count, self._bad_run_start, index - 1, BAD_RUN_SHOWN + count // BAD_RUN_EVERY),
+            )
+        self._bad_run.reset()
