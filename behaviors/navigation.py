@@ -28,7 +28,8 @@ its final heading. A step with a non-finite pose is "blocked" (zero velocity).
    carrot is g itself and psi_ref = psi_g: the robot finishes the position and turns
    to the final heading.
 3. Speed wanted: with f the obstacle factor (below), a = ``max_accel_mps2``, v_lim the
-   speed limit given with the goal and e = wrap(psi_ref - psi) the heading error,
+   speed limit given with the goal (at most ``max_speed_mps``) and e = wrap(psi_ref - psi)
+   the heading error,
 
        v_ref = min(f v_lim, sqrt(2 a d), k_d d) h u,    h = max(0, cos e)^2
 
@@ -44,8 +45,19 @@ its final heading. A step with a non-finite pose is "blocked" (zero velocity).
 
        f = clip((c_o - D_0) / (D_s - D_0), 0, 1)   (f = 1 when nothing is seen),
 
-   and the step is "blocked" (zero velocity; the ramp starts from zero again once the
-   way is clear) at c_o <= D_0, or once the obstacle holds the speed below
+   and the cap is f v_lim. The robot does not stop at once (:mod:`robotapp.common.stopping`):
+   it reacts t_r = ``stop_reaction_s`` after the clearance's frame, then slows at
+   a_s = ``stop_decel_mps2`` (the drive daemon's 0.4 m/s^2), covering
+   d(v) = v t_r + v^2 / (2 a_s). The configuration must leave the slow zone room for a
+   full stop from the highest speed, D_s - D_0 >= d(v_max) (``max_speed_mps``; a
+   ValueError naming both fixes when the configuration loads). Then the linear cap
+   always stops in time: with D = c_o - D_0 and R = D_s - D_0, the speed that stops
+   within D, v_fit(D) = -a_s t_r + sqrt((a_s t_r)^2 + 2 a_s D), is concave with
+   v_fit(0) = 0 and v_fit(R) >= v_max >= v_lim, so v_fit(D) >= v_lim D / R = f v_lim
+   on [0, R]: whatever is seen at D_s or farther is stopped for outside D_0 (what
+   appears closer is the bumper's). The step is "blocked" (zero
+   velocity; the ramp starts from zero again once the way is clear) at c_o <= D_0, or
+   once the obstacle holds the speed below
    ``HELD_MPS`` (f v_lim < HELD_MPS <= v_lim): the approach to D_0 is exponential,
    c_{k+1} - D_0 = (c_k - D_0)(1 - v_lim dt / (D_s - D_0)), so a standing obstacle
    would otherwise never quite reach it.
@@ -65,6 +77,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from robotapp.common.options import option
+from robotapp.common.stopping import speed_within, stopping_distance
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
 
 #: The goals :meth:`Navigator.start` accepts.
@@ -149,6 +162,31 @@ class NavigationConfig:
         min=0.0,
         max=5.0,
     )
+    max_speed_mps: float = option(
+        0.6,
+        "the highest speed a goal is driven at (a higher speed limit given with a goal is "
+        "lowered to it); slow_distance_m - stop_distance_m must hold the stopping distance "
+        "from it",
+        min=0.0,
+        max=2.0,
+        min_exclusive=True,
+    )
+    stop_decel_mps2: float = option(
+        0.4,
+        "the deceleration the robot really stops at (the drive daemon's ramp, 0.4 m/s^2; the "
+        "governor's max_accel_mps2 if lower), for the stopping distance",
+        min=0.0,
+        max=5.0,
+        min_exclusive=True,
+    )
+    stop_reaction_s: float = option(
+        0.3,
+        "from the frame a clearance was measured in to the zero in force at the base "
+        "(perception's latency, the governor's period and input grace, the command's way), "
+        "for the stopping distance",
+        min=0.0,
+        max=2.0,
+    )
 
     def __post_init__(self) -> None:
         # Messages start with the option's name (robotapp.runtime.config names the section and
@@ -168,6 +206,26 @@ class NavigationConfig:
                 f"slow_distance_m = {self.slow_distance_m!r} must be greater than "
                 f"stop_distance_m = {self.stop_distance_m!r}"
             )
+        room = self.slow_distance_m - self.stop_distance_m
+        need = self.stopping_distance(self.max_speed_mps)
+        if room < need - 1e-9:
+            fits = speed_within(room, self.stop_reaction_s, self.stop_decel_mps2)
+            raise ValueError(
+                f"slow_distance_m = {self.slow_distance_m!r} leaves {room:.2f} m to "
+                f"stop_distance_m = {self.stop_distance_m!r}, less than the stopping distance "
+                f"from max_speed_mps = {self.max_speed_mps!r}: {need:.2f} m "
+                f"({self.stop_reaction_s:g} s reaction, then {self.stop_decel_mps2:g} m/s^2); "
+                f"raise slow_distance_m to at least {self.stop_distance_m + need:.2f} or lower "
+                f"max_speed_mps to {fits:.2f}"
+            )
+
+    def stopping_distance(self, speed_mps: float) -> float:
+        """d(v) = v t_r + v^2 / (2 a_s) with ``stop_reaction_s`` and ``stop_decel_mps2``."""
+        return stopping_distance(speed_mps, self.stop_reaction_s, self.stop_decel_mps2)
+
+    def stopping_speed(self, free_m: float) -> float:
+        """v_fit(D): the highest speed that stops within ``free_m`` (inverse of d(v))."""
+        return speed_within(free_m, self.stop_reaction_s, self.stop_decel_mps2)
 
     def home_pose(self) -> Pose2D:
         """The home pose (x m, y m, yaw rad): the ``home_*`` options, the yaw in radians."""
@@ -297,8 +355,9 @@ class Navigator:
         return self._goal
 
     def start(self, goal: str, speed_limit_mps: float) -> None:
-        """Drive to ``goal`` at no more than ``speed_limit_mps``; replaces any goal (the
-        speed carries on from the last command, so a new goal mid-drive has no jump).
+        """Drive to ``goal`` at no more than ``speed_limit_mps`` (and ``max_speed_mps``);
+        replaces any goal (the speed carries on from the last command, so a new goal
+        mid-drive has no jump).
 
         A route started again (after :meth:`stop`, or part of the way home) carries on
         from the waypoints it had passed; home goes back by them, reversed."""
@@ -318,7 +377,7 @@ class Navigator:
                 self._trail, self._trail_goal = [], goal
             self._resume = min(len(self._trail), len(self._waypoints) - 1)
         self._goal = goal
-        self._speed_limit = max(0.0, float(speed_limit_mps))
+        self._speed_limit = min(self.config.max_speed_mps, max(0.0, float(speed_limit_mps)))
         self._path = None  # built at the next step, from where the robot is then
         self._segment = 0
         self._final = False

@@ -92,6 +92,8 @@ async def test_dry_run_on_a_recording_ends_by_itself(small_recording: Path) -> N
     assert isinstance(app.speaker, LogSpeaker)
     assert app.speaker.utterances[0][1].startswith("Hello")
     assert app.base.commands[-1][1] == Velocity()
+    # drained before stopping: the last estimate decided on, every prompt spoken
+    assert app.decided is app.latest_estimate and app.speech.empty()
 
 
 async def test_bad_frames_from_any_camera_are_dropped_and_counted() -> None:

@@ -266,3 +266,17 @@ async def test_a_base_that_hangs_times_out_and_is_closed() -> None:
     result = await check_base("robotino_serial", base, timeout_s=0.2)
     assert not result.ok and result.message == "no answer within 0.2 s"
     assert "controld3" in result.fix and base.closed
+
+
+def test_motion_check_names_a_scaled_speed_profile(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--motion-check`` drives a short way and compares odometry with the command: a
+    base set to the drive daemon's 'slow' profile fails naming it; 'normal' passes."""
+    code, lines, _ = doctor(
+        capsys, "--config", DRY_RUN, "--quiet-speech", "--motion-check",
+        "--set", "base.speed_profile=slow",
+    )  # fmt: skip
+    assert code == 1, lines
+    failed = [line for line in lines if line.startswith("FAIL")]
+    assert failed and "slow" in " ".join(failed), lines
+    code, lines, _ = doctor(capsys, "--config", DRY_RUN, "--quiet-speech", "--motion-check")
+    assert code == 0, lines

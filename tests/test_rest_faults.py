@@ -158,6 +158,11 @@ CASES = [
     Case("HTTP 500 to POST", lambda r: r.fail(path=OMNIDRIVE), "HTTP 500", None),
     Case("answers 0.3 s late", lambda r: r.slow(0.3), "no answer to", None),
     Case("server gone", FakeRobotino.stop, "refused", None, end=FakeRobotino.start),
+    Case("connection reset on every request", lambda r: r.reset(), "ConnectionResetError", None),
+    Case(
+        "connection reset on the POST", lambda r: r.reset(path=OMNIDRIVE), "connection lost", None
+    ),
+    Case("no answer at all (hang)", lambda r: r.slow(60.0), "no answer to", None),
 ]
 
 
@@ -333,6 +338,50 @@ async def test_the_apps_shutdown_gets_zero_through_a_trickling_link() -> None:
         assert zeros and zeros[0] <= 0.2
         assert took <= 0.3 + 0.3 + 0.05
         assert not any(c.t >= t + zeros[0] and not c.is_zero() for c in robot.commands)
+
+
+async def test_the_bumper_stops_the_robot_through_the_governor_and_it_moves_again() -> None:
+    """Bumper contact on the robot: the driver reads it (every state_period_s, 0.05 s), the
+    governor's next tick commands zero (at most one period, 0.1 s): the robot takes a zero
+    within 0.2 s of the contact and nothing moving while it lasts; after the release it
+    moves again."""
+    with FakeRobotino() as robot:
+        base = make_base(robot)
+        await base.open()
+        clock = MonotonicClock()
+        governor = MotionGovernor(MotionConfig(rate_hz=RATE_HZ), base, clock)
+
+        async def behaviour() -> None:
+            while True:
+                governor.request(Velocity(SPEED, 0.0, 0.0))
+                governor.perception_updated(clock.now())
+                governor.frame_arrived(clock.now())
+                await asyncio.sleep(0.02)
+
+        feeding = asyncio.create_task(behaviour())
+        governor.start()
+        try:
+            await wait_until(lambda: not robot.last_command.is_zero(), 2.0)
+            await asyncio.sleep(0.3 + random.uniform(0.0, 1.0 / RATE_HZ))
+            t0 = time.monotonic()
+            robot.set_bumper(True)
+            await wait_until(lambda: governor.reason == "bumper", 1.0)
+            await asyncio.sleep(0.5)
+            t1 = time.monotonic()
+            robot.set_bumper(False)
+            await wait_until(
+                lambda: any(c.t >= t1 and not c.is_zero() for c in robot.commands), 3.0
+            )
+        finally:
+            feeding.cancel()
+            await governor.shutdown(timeout=0.3)
+            await base.close()
+        during = [c for c in robot.commands if t0 <= c.t < t1]
+        zeros = [c.t - t0 for c in during if c.is_zero()]
+        recovery = min(c.t for c in robot.commands if c.t >= t1 and not c.is_zero()) - t1
+        print(f"\nbumper: first zero {zeros[:1]} s after contact, moving again {recovery:.3f} s")
+        assert zeros and zeros[0] <= 0.2
+        assert not any(c.t - t0 > zeros[0] and not c.is_zero() for c in during)
 
 
 def _free_port() -> int:

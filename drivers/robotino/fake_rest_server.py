@@ -8,9 +8,17 @@ endpoints of docs/robotino.md (section 1) that the driver uses:
 - ``GET /data/odometry``: ``[x, y, rot, vx, vy, omega, seq]`` (seq counts the reads);
 - ``GET /data/bumper``: ``{"value": true/false}`` (set with :meth:`FakeRobotino.set_bumper`).
 
-The motion model is a holonomic base without ramps: the velocity is the command with
-each of |vx|, |vy| clamped to 0.8 m/s and |omega| to 180 deg/s, held constant until
-the next command. Over dt the pose follows the exact solution of
+The motion model is the drive daemon's (:class:`~robotapp.common.stopping.DriveDaemon`):
+each command u is scaled by the speed profile's factor s (``speed_profile``: normal,
+medium, slow, snake = 1, 0.75, 0.5, 0.25, or a factor; the daemon's ``[omnidrive] speed``),
+clamped (each of |vx|, |vy| to 0.8 m/s, |omega| to 180 deg/s), and the velocity ramps
+towards that target at ``accel_mps2`` (vx, vy each) and ``alpha_radps2``. The default
+``FakeRobotino()`` has no ramps (the velocity is the target at once: the fault tests time
+the stop by the commands it receives); :meth:`FakeRobotino.like_controld3` (and the
+command line below, unless ``--no-ramps``) ramps as the real daemon does, 0.4 m/s^2 and
+180 deg/s^2: a zero from 0.5 m/s then takes 1.25 s and 0.31 m. A ramping velocity is
+integrated in steps of at most :data:`RAMP_STEP_S` with each step's mean velocity. Over
+dt at a constant velocity the pose follows the exact solution of
 yaw' = omega, (x, y)' = R(yaw) (vx, vy):
 
     yaw1 = yaw0 + omega dt
@@ -18,9 +26,10 @@ yaw' = omega, (x, y)' = R(yaw) (vx, vy):
     y1 = y0 + (vx (cos yaw0 - cos yaw1) + vy (sin yaw1 - sin yaw0)) / omega
 
 (the straight line R(yaw0) (vx, vy) dt when omega = 0). Like the robot, the motors stop
-when no command arrived for ``watchdog_s`` (200 ms); a stop while the velocity was not
-zero is recorded in :attr:`FakeRobotino.watchdog_stops` (the client was supposed to
-keep commanding). The bumper does not stop the motors (the app's governor does).
+when no command arrived for ``watchdog_s`` (200 ms: the target becomes zero, ramped
+like any other); a stop while the velocity was not zero is recorded in
+:attr:`FakeRobotino.watchdog_stops` (the client was supposed to keep commanding). The
+bumper does not stop the motors (the app's governor does).
 
 Faults, each for the next ``count`` matching requests (None: until
 :meth:`FakeRobotino.clear_faults`), optionally only on one path (the first matching fault
@@ -28,8 +37,11 @@ wins; the faults' order is the order they were added):
 
 =====================================  ==================================================
 :meth:`~FakeRobotino.fail`             an HTTP error status (500); a command is not taken
+:meth:`~FakeRobotino.reset`            no answer: the connection reset (TCP RST, as a
+                                       server that crashed mid-request); a command is
+                                       not taken
 :meth:`~FakeRobotino.slow`             the answer after ``delay_s``; a command takes
-                                       effect only then
+                                       effect only then (a long delay: a hung server)
 :meth:`~FakeRobotino.malformed`        200 OK with a bad body (default: a wrong type,
                                        :data:`DEFAULT_MALFORMED`); a command is taken
 :meth:`~FakeRobotino.garbage`          200 OK, ``Content-Type: application/json``, a body
@@ -71,19 +83,32 @@ import logging
 import math
 import signal
 import socket
+import struct
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
+
+from robotapp.common.stopping import (
+    DAEMON_ACCEL_MPS2,
+    DAEMON_ALPHA_RADPS2,
+    DAEMON_MAX_OMEGA_RADPS,
+    DAEMON_MAX_SPEED_MPS,
+    DriveDaemon,
+    speed_factor,
+)
 
 log = logging.getLogger("robotapp.drivers.robotino.fake_rest_server")
 
 ODOMETRY = "/data/odometry"
 BUMPER = "/data/bumper"
 OMNIDRIVE = "/data/omnidrive"
+#: The longest integration step (s) while the velocity ramps.
+RAMP_STEP_S = 0.005
+_ZERO = (0.0, 0.0, 0.0)
 
 #: A default malformed answer per path (a wrong type where a number or bool belongs; for
 #: the command, JSON cut off).
@@ -112,8 +137,9 @@ class Command:
 
 @dataclass
 class Fault:
-    """An injected fault (module doc): ``kind`` one of "error" (answer ``status``), "slow"
-    (answer after ``delay_s``), "malformed" (answer ``body``, or :data:`DEFAULT_MALFORMED`),
+    """An injected fault (module doc): ``kind`` one of "error" (answer ``status``), "reset"
+    (an RST instead of an answer), "slow" (answer after ``delay_s``), "malformed" (answer
+    ``body``, or :data:`DEFAULT_MALFORMED`),
     "garbage" (answer ``body``, or :data:`GARBAGE`), "length" (Content-Length off by
     ``length_delta``), "trickle" (one byte every ``delay_s``), "segmented" (headers, then
     after ``delay_s`` the body, Nagle on), "frozen" (the odometry reading ``body`` again and
@@ -131,10 +157,6 @@ class Fault:
 
     def matches(self, path: str) -> bool:
         return self.path is None or self.path == path
-
-
-def _clip(value: float, limit: float) -> float:
-    return max(-limit, min(limit, value))
 
 
 def integrate(
@@ -207,14 +229,24 @@ class FakeRobotino:
         port: int = 0,
         host: str = "127.0.0.1",
         watchdog_s: float = 0.2,
-        max_speed_mps: float = 0.8,
-        max_omega_radps: float = math.pi,
+        max_speed_mps: float = DAEMON_MAX_SPEED_MPS,
+        max_omega_radps: float = DAEMON_MAX_OMEGA_RADPS,
+        accel_mps2: float = math.inf,
+        alpha_radps2: float = math.inf,
+        speed_profile: str | float = "normal",
     ) -> None:
+        """``accel_mps2`` / ``alpha_radps2``: the ramps (inf: none); ``speed_profile``: a
+        name of :data:`~robotapp.common.stopping.SPEED_PROFILES` or a factor in (0, 1]."""
+        for name, value in (("accel_mps2", accel_mps2), ("alpha_radps2", alpha_radps2)):
+            if not value > 0:
+                raise ValueError(f"FakeRobotino {name} = {value!r} must be > 0 (inf: no ramp)")
         self.host = host
         self.port = port  # 0: a free port, chosen at the first start and kept
         self.watchdog_s = watchdog_s
-        self.max_speed_mps = max_speed_mps
-        self.max_omega_radps = max_omega_radps
+        self.daemon = DriveDaemon(
+            max_speed_mps, max_omega_radps, accel_mps2, alpha_radps2, speed_factor(speed_profile)
+        )
+        self._target = _ZERO  # the daemon's target: the command scaled and clamped
         self._lock = threading.Lock()
         self._server: _Server | None = None
         self._thread: threading.Thread | None = None
@@ -228,6 +260,34 @@ class FakeRobotino:
         self._commands: list[Command] = []
         self._watchdog_stops: list[float] = []
         self.requests: dict[str, int] = {}  # "METHOD /path" -> how many arrived
+
+    @classmethod
+    def like_controld3(cls, speed_profile: str | float = "normal", **options: Any) -> FakeRobotino:
+        """A fake with the drive daemon's ramps (0.4 m/s^2, 180 deg/s^2) and the given
+        speed profile; ``options`` as for the constructor."""
+        options.setdefault("accel_mps2", DAEMON_ACCEL_MPS2)
+        options.setdefault("alpha_radps2", DAEMON_ALPHA_RADPS2)
+        return cls(speed_profile=speed_profile, **options)
+
+    @property
+    def max_speed_mps(self) -> float:
+        return self.daemon.max_speed_mps
+
+    @property
+    def max_omega_radps(self) -> float:
+        return self.daemon.max_omega_radps
+
+    @property
+    def ramped(self) -> bool:
+        """Whether the velocity ramps (else it is the target at once)."""
+        return math.isfinite(self.daemon.accel_mps2) or math.isfinite(self.daemon.alpha_radps2)
+
+    def set_speed_profile(self, profile: str | float) -> None:
+        """The daemon's ``[omnidrive] speed`` from now on (the next command is scaled by it)."""
+        factor = speed_factor(profile)
+        with self._lock:
+            self._advance(time.monotonic())
+            self.daemon = replace(self.daemon, factor=factor)
 
     # -- server lifecycle ----------------------------------------------------------
     @property
@@ -295,6 +355,12 @@ class FakeRobotino:
     def slow(self, delay_s: float, count: int | None = None, path: str | None = None) -> None:
         """Answer the next ``count`` requests only after ``delay_s``."""
         self._add(Fault("slow", count, path, delay_s=delay_s))
+
+    def reset(self, count: int | None = None, path: str | None = None) -> None:
+        """Reset the connection of the next ``count`` requests (a TCP RST, SO_LINGER 0)
+        instead of answering them: a server that crashed mid-request. A reset command is
+        not taken."""
+        self._add(Fault("reset", count, path))
 
     def malformed(
         self, body: bytes | None = None, count: int | None = None, path: str | None = None
@@ -371,29 +437,52 @@ class FakeRobotino:
             return self._pose
 
     def velocity(self) -> tuple[float, float, float]:
-        """The body velocity in force now (zero after a watchdog stop)."""
+        """The body velocity in force now (zero after a watchdog stop, once ramped down)."""
         with self._lock:
             self._advance(time.monotonic())
             return self._velocity
+
+    def target(self) -> tuple[float, float, float]:
+        """The velocity the daemon ramps towards: the last command scaled and clamped (zero
+        after a watchdog stop)."""
+        with self._lock:
+            self._advance(time.monotonic())
+            return self._target
 
     # -- the model ---------------------------------------------------------------------
     def _advance(self, now: float) -> None:
         """Integrate the pose up to ``now``, applying the watchdog (lock held)."""
         if now <= self._t:
             return
-        if any(self._velocity):
+        if any(self._velocity) or any(self._target):
             deadline = self._last_command_t + self.watchdog_s
-            if now > deadline:
+            if now > deadline and any(self._target):
                 self._move(max(self._t, deadline))
-                self._velocity = (0.0, 0.0, 0.0)
+                self._set_target(_ZERO)
                 self._watchdog_stops.append(deadline)
         self._move(now)
 
+    def _set_target(self, target: tuple[float, float, float]) -> None:
+        """A new target (lock held, pose integrated up to now); without ramps, in force."""
+        self._target = target
+        if not self.ramped:
+            self._velocity = target
+
     def _move(self, until: float) -> None:
-        dt = until - self._t
-        if dt > 0:
-            self._pose = integrate(*self._pose, *self._velocity, dt)
-            self._t = until
+        """Integrate up to ``until``: at once while the velocity is the target, else in
+        steps of RAMP_STEP_S with each step's mean velocity (the ramp is linear)."""
+        while until > self._t:
+            if self._velocity == self._target:
+                self._pose = integrate(*self._pose, *self._velocity, until - self._t)
+                self._t = until
+                return
+            dt = min(RAMP_STEP_S, until - self._t)
+            v0 = self._velocity
+            v1 = self.daemon.step(v0, self._target, dt)
+            mean = ((v0[0] + v1[0]) / 2, (v0[1] + v1[1]) / 2, (v0[2] + v1[2]) / 2)
+            self._pose = integrate(*self._pose, *mean, dt)
+            self._velocity = v1
+            self._t += dt
 
     # -- HTTP ----------------------------------------------------------------------------
     def _take_fault(self, path: str) -> Fault | None:
@@ -423,6 +512,14 @@ class FakeRobotino:
         slow = fault is not None and fault.kind == "slow"
         if slow and handler.server.closing.wait(fault.delay_s):  # type: ignore[union-attr]
             handler.close_connection = True
+            return
+        if fault is not None and fault.kind == "reset":
+            handler.connection.setsockopt(
+                socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0)
+            )
+            handler.close_connection = True
+            with contextlib.suppress(OSError):
+                handler.connection.close()  # with linger 0: an RST, not a FIN
             return
         if fault is not None and fault.kind == "error":
             self._respond(handler, fault.status, b'{"error": "injected fault"}')
@@ -472,11 +569,7 @@ class FakeRobotino:
                 self._advance(now)
                 self._commands.append(Command(now, vx, vy, omega, sid))
                 self._last_command_t = now
-                self._velocity = (
-                    _clip(vx, self.max_speed_mps),
-                    _clip(vy, self.max_speed_mps),
-                    _clip(omega, self.max_omega_radps),
-                )
+                self._set_target(self.daemon.target(vx, vy, omega))
             return 200, b"{}"
         if method != "GET":
             return 405, b'{"error": "method not allowed"}'
@@ -543,12 +636,36 @@ def main(argv: list[str] | None = None) -> int:
         "--watchdog-s", type=float, default=0.2, help="motors stop after this long without command"
     )
     parser.add_argument(
+        "--speed-profile",
+        default="normal",
+        help="the drive daemon's [omnidrive] speed: normal, medium, slow, snake, or a factor "
+        "in (0, 1] (every command is scaled by it)",
+    )
+    parser.add_argument(
+        "--no-ramps",
+        action="store_true",
+        help="no acceleration ramps (default: the daemon's 0.4 m/s^2 and 180 deg/s^2)",
+    )
+    parser.add_argument(
         "--segmented",
         action="store_true",
         help="send headers and body of every answer as two writes with Nagle's algorithm on",
     )
     args = parser.parse_args(argv)
-    robot = FakeRobotino(args.port, args.host, watchdog_s=args.watchdog_s)
+    try:
+        profile: str | float = float(args.speed_profile)
+    except ValueError:
+        profile = args.speed_profile
+    try:
+        if args.no_ramps:
+            robot = FakeRobotino(args.port, args.host, args.watchdog_s, speed_profile=profile)
+        else:
+            robot = FakeRobotino.like_controld3(
+                profile, port=args.port, host=args.host, watchdog_s=args.watchdog_s
+            )
+    except ValueError as exc:
+        print(f"--speed-profile: {exc}")
+        return 2
     if args.segmented:
         robot.segmented()
     try:

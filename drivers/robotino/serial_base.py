@@ -15,8 +15,17 @@ the motors count as stopped (measured velocity zero, the command forgotten) and
 ``state()`` and ``set_velocity()`` raise :class:`~robotapp.drivers.errors.DriverError`, which
 makes the motion governor stop and back off. A lost port is reopened (with a new
 handshake) with backoff up to ``reconnect_max_s``; the link is up again at the first
-valid reply. ``close()`` sends zero speeds (a few frames), then the thread ends.
+valid reply. ``close()`` ramps down and sends zero speeds (a few frames), then the thread ends.
 ``status_text`` says the link state in one line.
+
+Stopping: the board, left alone, stops at its own limit (about 2.4 m/s^2). A normal stop,
+``set_velocity(0, 0, 0)`` while moving, is ramped instead: each frame the speed sent
+v_k = (vx, vy, omega) is brought towards zero by |d(vx, vy)| <= ``stop_decel_mps2`` T
+(direction kept) and |d omega| <= ``stop_alpha_radps2`` T (T = ``poll_period_s``), so from
+0.5 m/s at 1 m/s^2 it takes 0.5 s and 0.125 m. ``close()`` ramps the same way, but for at
+most :data:`CLOSE_RAMP_MAX_S` (steeper when faster: close keeps to the app's bound).
+Safety stops are immediate: ``stop()`` (the governor's, after a driver error), bumper
+contact, ``hold_s`` expired, the link down.
 
 ``trace`` (:mod:`robotapp.drivers.velocity_trace`) receives one line per ``set_velocity`` and
 ``stop`` (``ok`` false for a command refused: link down or not finite) and the zero of
@@ -65,6 +74,8 @@ log = logging.getLogger("robotapp.drivers.robotino.serial")
 
 HANDSHAKE_TRIES = 3
 CLOSE_FRAMES = 3  # zero-speed frames sent at close
+#: close() ramps down for at most this long (the app gives base.close 0.3 s).
+CLOSE_RAMP_MAX_S = 0.12
 FIRST_BACKOFF_S = 0.1
 _LOG_LEVELS = {"info": logging.INFO, "warning": logging.WARNING, "error": logging.ERROR}
 CONTROLD3_HINT = (
@@ -126,6 +137,8 @@ class RobotinoSerialBase(MobileBase):
         self._lock = threading.Lock()
         self._command = ZERO_VELOCITY
         self._command_time = -math.inf
+        self._immediate = False  # the zero in force is a safety stop: not ramped
+        self.sent_velocity = ZERO_VELOCITY  # what the last frame's speeds stand for
         self._holding = False
         self._odometry = Odometry()
         self._velocity = ZERO_VELOCITY
@@ -177,17 +190,20 @@ class RobotinoSerialBase(MobileBase):
                 raise DriverError(f"robotino_serial base on {self._where()}: {self._status}")
             self._trace_queue.append((now, command, "command", True))
             self._command, self._command_time = command, now
+            self._immediate = False  # a zero here is a normal stop: ramped
 
     async def stop(self) -> None:
-        """Zero speeds from the next frame on. Never raises: with the link down the board's
-        own watchdog has stopped the motors."""
-        self._zero("command")
+        """Zero speeds from the next frame on, at once (a safety stop: no ramp). Never
+        raises: with the link down the board's own watchdog has stopped the motors."""
+        self._zero("command", immediate=True)
 
-    def _zero(self, source: str) -> None:
-        """Command zero now; traced with ``source`` while the I/O thread runs."""
+    def _zero(self, source: str, immediate: bool = False) -> None:
+        """Command zero now (ramped unless ``immediate``); traced with ``source`` while the
+        I/O thread runs."""
         now = self.clock.now()
         with self._lock:
             self._command, self._command_time = ZERO_VELOCITY, now
+            self._immediate = immediate
             if self._thread is not None:
                 self._trace_queue.append((now, ZERO_VELOCITY, source, True))
 
@@ -438,8 +454,11 @@ class RobotinoSerialBase(MobileBase):
                     self.config.hold_s,
                 )
             self._holding = hold_expired
-            if hold_expired or self._bumper:
-                command = ZERO_VELOCITY
+            if hold_expired or self._bumper or self._immediate:
+                command = ZERO_VELOCITY  # a safety stop: at once
+            elif command.is_zero():  # a normal stop: ramped
+                command = self._ramp_down(self.sent_velocity, self.config.poll_period_s)
+        self.sent_velocity = command
         rpm = tuple(round(m) for m in motor_speeds(*_xyw(command), self.geometry))
         frame = encode_frame(
             [
@@ -476,6 +495,15 @@ class RobotinoSerialBase(MobileBase):
                 f"(dropped so far: {dict(self.decoder.dropped) or 'nothing'})"
             )
 
+    def _ramp_down(self, v: Velocity, dt: float, scale: float = 1.0) -> Velocity:
+        """v one step ``dt`` closer to zero: |(vx, vy)| less by stop_decel_mps2 dt (direction
+        kept), |omega| by stop_alpha_radps2 dt; both ``scale`` times steeper."""
+        speed = math.hypot(v.vx, v.vy)
+        left = max(0.0, speed - scale * self.config.stop_decel_mps2 * dt)
+        k = left / speed if speed > 0 else 0.0
+        turn = max(0.0, abs(v.omega) - scale * self.config.stop_alpha_radps2 * dt)
+        return Velocity(v.vx * k, v.vy * k, math.copysign(turn, v.omega))
+
     def _link_down(self, why: str) -> None:
         """The motors count as stopped; the command is forgotten; odometry restarts."""
         with self._lock:
@@ -483,6 +511,7 @@ class RobotinoSerialBase(MobileBase):
             self._link_up = False
             self._velocity = ZERO_VELOCITY
             self._command = ZERO_VELOCITY
+            self.sent_velocity = ZERO_VELOCITY  # the board's watchdog stops the motors
             self._odometry.restart()
             self._status = f"link down: {why}"
         if was_up:
@@ -510,6 +539,7 @@ class RobotinoSerialBase(MobileBase):
         if ser is not None:
             zero = encode_frame([set_motor_speed(i, 0) for i in range(3)])
             try:
+                self._ramp_at_close(ser)
                 for i in range(CLOSE_FRAMES):
                     ser.write(zero)
                     if i < CLOSE_FRAMES - 1:
@@ -523,6 +553,27 @@ class RobotinoSerialBase(MobileBase):
         self._write_trace()
         self._release()
         log.info("robotino_serial: closed %s", self.port)
+
+    def _ramp_at_close(self, ser: serial.Serial) -> None:
+        """From the speed sent last down to zero (set-only frames, one per poll period),
+        at the configured deceleration or steeper, for at most CLOSE_RAMP_MAX_S."""
+        period, v = self.config.poll_period_s, self.sent_velocity
+        if self._immediate or self._bumper or self._holding:
+            v = ZERO_VELOCITY
+        cfg = self.config
+        needed = max(
+            math.hypot(v.vx, v.vy) / cfg.stop_decel_mps2, abs(v.omega) / cfg.stop_alpha_radps2
+        )
+        scale = max(1.0, needed / CLOSE_RAMP_MAX_S)
+        while not v.is_zero():
+            v = self._ramp_down(v, period, scale)
+            rpm = [round(m) for m in motor_speeds(*_xyw(v), self.geometry)]
+            if not any(rpm):
+                break
+            ser.write(encode_frame([set_motor_speed(i, rpm[i]) for i in range(3)]))
+            self.sent_velocity = v
+            time.sleep(period)
+        self.sent_velocity = ZERO_VELOCITY
 
     def _release(self) -> None:
         """Close the trace file and the wake pipe."""

@@ -65,6 +65,22 @@ class RobotinoSerialConfig:
     emergency_bumper: bool = option(
         True, "ask the board to stop the motors itself on bumper contact (SET_EMERGENCY_BUMPER)"
     )
+    stop_decel_mps2: float = option(
+        1.0,
+        "a normal stop (set_velocity zero while moving, close) ramps the planar speed down at "
+        "this deceleration, below the I/O board's own limit of about 2.4 m/s^2; safety stops "
+        "(stop(), bumper, hold_s expired, link down) are immediate",
+        min=0.0,
+        max=2.4,
+        min_exclusive=True,
+    )
+    stop_alpha_radps2: float = option(
+        3.0,
+        "a normal stop ramps the turn rate down at this angular deceleration",
+        min=0.0,
+        max=20.0,
+        min_exclusive=True,
+    )
     trace: str = option(
         "", "JSON-lines file receiving every velocity command (empty = none)", path="out"
     )

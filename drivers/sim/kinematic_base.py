@@ -1,9 +1,14 @@
 """KinematicBase: a holonomic kinematic base with velocity and acceleration limits.
 
-Model, per integration step dt (at most 10 ms): the commanded body velocity
-u = (vx, vy, omega) is clamped to |vx|, |vy| <= v_max and |omega| <= omega_max;
-the actual velocity v follows it at the acceleration ramps,
-v <- v + clip(u - v, -a dt, a dt) (alpha for omega); the odometry pose integrates
+Model, per integration step dt (at most 10 ms), the Robotino drive daemon's
+(:class:`~robotapp.common.stopping.DriveDaemon`; the defaults of
+:class:`~robotapp.drivers.sim.config.BaseLimitsConfig` are the daemon's): the commanded
+body velocity u = (vx, vy, omega) is scaled by the speed profile's factor s
+(``speed_profile``: normal 1, medium 0.75, slow 0.5, snake 0.25) and clamped to
+|vx|, |vy| <= v_max and |omega| <= omega_max; the actual velocity v follows that target at
+the acceleration ramps, v <- v + clip(s u - v, -a dt, a dt) (alpha for omega), slowing
+down as well as speeding up (a zero from 0.5 m/s at 0.4 m/s^2: 1.25 s, 0.31 m); the
+odometry pose integrates
 heading first, then the body-frame step rotated into the world:
 yaw <- yaw + omega dt, (x, y) <- (x, y) + R(yaw) (vx, vy) dt.
 Like a real Robotino, the base stops (u = 0) when no command arrived for
@@ -16,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+from robotapp.common.stopping import DriveDaemon, speed_factor
 from robotapp.common.types import BaseState, Pose2D, Velocity
 from robotapp.drivers.base import MobileBase
 from robotapp.drivers.clock import Clock
@@ -23,14 +29,6 @@ from robotapp.drivers.sim.config import BaseLimitsConfig, KinematicBaseConfig
 from robotapp.drivers.velocity_trace import VelocityTrace
 
 _MAX_STEP_S = 0.01
-
-
-def _clip(value: float, limit: float) -> float:
-    return max(-limit, min(limit, value))
-
-
-def _approach(current: float, target: float, max_delta: float) -> float:
-    return current + _clip(target - current, max_delta)
 
 
 class KinematicBase(MobileBase):
@@ -41,6 +39,13 @@ class KinematicBase(MobileBase):
         (``start_x_m``, ``start_y_m``, ``start_yaw_deg``), else the origin."""
         self.config = config
         self.clock = clock
+        self._daemon = DriveDaemon(
+            config.max_speed_mps,
+            config.max_omega_radps,
+            config.max_accel_mps2,
+            config.max_alpha_radps2,
+            speed_factor(config.speed_profile),
+        )
         if start is None:
             if isinstance(config, KinematicBaseConfig):
                 start = config.start_pose()
@@ -72,12 +77,9 @@ class KinematicBase(MobileBase):
             commanded = self._command
             if self._bumper or t - self._last_command_time > cfg.command_timeout_s:
                 commanded = Velocity()
+            target = self._daemon.target(commanded.vx, commanded.vy, commanded.omega)
             v = self._velocity
-            vx = _approach(v.vx, _clip(commanded.vx, cfg.max_speed_mps), cfg.max_accel_mps2 * dt)
-            vy = _approach(v.vy, _clip(commanded.vy, cfg.max_speed_mps), cfg.max_accel_mps2 * dt)
-            om = _approach(
-                v.omega, _clip(commanded.omega, cfg.max_omega_radps), cfg.max_alpha_radps2 * dt
-            )
+            vx, vy, om = self._daemon.step((v.vx, v.vy, v.omega), target, dt)
             self._velocity = Velocity(vx, vy, om)
             p = self._pose
             yaw = p.yaw + om * dt

@@ -27,16 +27,23 @@ LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
 def add_parser(subparsers: Subparsers) -> None:
     parser = subparsers.add_parser(
         NAME,
-        help="check each configured device once (camera, base, speech, model; no motion)",
+        help="check each configured device once (camera, base, speech, model; no motion "
+        "unless --motion-check)",
         description="Try each device of the configuration once and say, one line each, "
         "what works and how to fix what does not: one valid frame from the camera, "
         "odometry, bumper and one zero-velocity command from and to the base (the robot "
-        "never moves), the test phrase through the speaker, the detector model on a "
-        "dummy input. Exit status 0 when every check passed, 1 when one failed, 2 for a "
-        "configuration or usage error.",
+        "never moves, unless --motion-check), the test phrase through the speaker, the "
+        "detector model on a dummy input. Exit status 0 when every check passed, 1 when "
+        "one failed, 2 for a configuration or usage error.",
     )
     add_config_argument(parser)
     parser.add_argument("--quiet-speech", action="store_true", help="do not speak the test phrase")
+    parser.add_argument(
+        "--motion-check",
+        action="store_true",
+        help="also check the drive's speed profile: drives about 0.15 m straight ahead at "
+        "0.1 m/s and compares the odometry with the command (keep the way clear)",
+    )
     parser.add_argument(
         "--timeout",
         type=float,
@@ -101,7 +108,13 @@ def run(args: argparse.Namespace) -> int:
 
     report(CheckResult("config", True, f"{config.source} validates"))
     results = asyncio.run(
-        run_checks(config, timeout_s=args.timeout, quiet_speech=args.quiet_speech, report=report)
+        run_checks(
+            config,
+            timeout_s=args.timeout,
+            quiet_speech=args.quiet_speech,
+            report=report,
+            motion_check=args.motion_check,
+        )
     )
     held.pass_on(show=True)
     failed = [r.name for r in results if not r.ok]

@@ -199,6 +199,7 @@ class App:
         self.speech: asyncio.Queue[str] = asyncio.Queue(SPEECH_QUEUE_SIZE)
         self.estimate_ready = asyncio.Event()
         self.latest_estimate: PeopleEstimate | None = None
+        self.decided: PeopleEstimate | None = None  # the estimate the behaviour last decided on
         self.people_seen = PeopleSeen()
         self.behavior_state = ""
         self.camera_state = "starting"
@@ -401,12 +402,14 @@ class App:
         self.estimates += 1
         self.people_seen.update(estimate)
         self.governor.perception_updated(estimate.stamp)
+        self.governor.clearance_updated(estimate.clearance_m, estimate.stamp)
         self.estimate_ready.set()
 
     def say(self, text: str) -> None:
         """Queue a prompt; if the speaker is this far behind, the oldest prompt is dropped."""
         if self.speech.full():
             dropped = self.speech.get_nowait()
+            self.speech.task_done()  # never spoken: not waited for (loops.drain)
             self.speech_dropped += 1
             log.warning("speech queue full: dropped %r", dropped)
         self.speech.put_nowait(text)

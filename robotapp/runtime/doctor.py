@@ -1,4 +1,5 @@
-"""``robotapp doctor --config FILE``: try each configured device once; nothing moves.
+"""``robotapp doctor --config FILE``: try each configured device once; nothing moves
+(unless the speed-profile check is asked for: ``run_checks(motion_check=True)``).
 
 The checks, in this order, one function each, each giving a :class:`CheckResult`
 (name, ok, message, and a fix hint when it failed):
@@ -10,6 +11,14 @@ The checks, in this order, one function each, each giving a :class:`CheckResult`
 3. :func:`check_base`: the base opens, answers :meth:`~robotapp.drivers.base.MobileBase.state`
    (odometry), is sent one zero-velocity command, and is closed (which sends zero
    again). Zero is the only velocity doctor ever sends: the robot does not move.
+   With ``motion_check`` (and only then: it moves the robot about 0.15 m forward, so the
+   way ahead must be clear), :func:`check_speed_profile` runs on the open base before it
+   is closed: it commands :data:`SPEED_CHECK_MPS` straight ahead until
+   :class:`~robotapp.common.stopping.SpeedRatio` has a window of odometry
+   (:data:`SPEED_CHECK_SETTLE_S` to settle, then :data:`SPEED_CHECK_WINDOW_S`), then zero.
+   An odometry speed under :data:`SPEED_CHECK_RATIO` of the commanded one fails, naming
+   the drive daemon's speed profile it matches (slow: 0.5): ``FAIL speed profile
+   (robotino_rest): odometry shows 0.50 of the commanded 0.10 m/s ...``.
 4. :func:`check_speech`: the speaker says a short test phrase (``--quiet-speech``
    skips it; the log speaker only logs it).
 5. :func:`check_model`: the ``[perception]`` pipeline is built as the app builds it,
@@ -40,6 +49,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from robotapp.common.stopping import SpeedRatio, profile_for_ratio
 from robotapp.common.types import depth_problem
 from robotapp.drivers import factory
 from robotapp.drivers.base import MobileBase
@@ -56,6 +66,21 @@ TEST_PHRASE = "Robot check. Speech works."
 
 #: The longest a driver's stop or close may take after a check.
 CLOSE_TIMEOUT_S = 3.0
+
+#: The speed-profile check: the speed commanded, how long it settles (the daemon's ramp
+#: to 0.1 m/s takes 0.25 s), the window measured, the ratio under which it fails, and
+#: how often it commands and reads the odometry.
+SPEED_CHECK_MPS = 0.1
+SPEED_CHECK_SETTLE_S = 0.5
+SPEED_CHECK_WINDOW_S = 1.0
+SPEED_CHECK_RATIO = 0.9
+SPEED_CHECK_PERIOD_S = 0.05
+
+SPEED_PROFILE_FIX = (
+    "set `speed = normal` in the [omnidrive] section of the drive daemon controld3's "
+    "configuration on the robot and restart controld3 (docs/robotino.md, stopping distance); "
+    "if it is normal, look for a load, a wheel that slips or a wrong robot model"
+)
 
 GENERIC_FIX = (
     "check its section in the configuration (robotapp check-config --config FILE shows every "
@@ -190,8 +215,28 @@ async def check_camera(kind: str, camera: DepthCamera, timeout_s: float) -> Chec
     return result
 
 
-async def check_base(kind: str, base: MobileBase, timeout_s: float) -> CheckResult:
-    """Open ``base``, read its state, send zero velocity, close it (which sends zero)."""
+async def check_base(
+    kind: str,
+    base: MobileBase,
+    timeout_s: float,
+    speed_check: Callable[[MobileBase], Any] | None = None,
+) -> CheckResult:
+    """Open ``base``, read its state, send zero velocity, close it (which sends zero).
+    ``speed_check`` (e.g. :func:`check_speed_profile` with its arguments bound) runs on
+    the open base before it is closed when the base answered; its result goes to the
+    caller its own way."""
+    result = await _base_answers(kind, base, timeout_s)
+    if speed_check is not None and result.ok:
+        await speed_check(base)
+    fix = BASE_FIX.get(kind, GENERIC_FIX)
+    close_problem = await _bounded(base.close(), CLOSE_TIMEOUT_S)
+    if close_problem and result.ok:
+        result = CheckResult(result.name, False, f"closing the base failed: {close_problem}", fix)
+    return result
+
+
+async def _base_answers(kind: str, base: MobileBase, timeout_s: float) -> CheckResult:
+    """Open ``base``, read its state, send zero velocity (it stays open)."""
     name, fix = f"base ({kind})", BASE_FIX.get(kind, GENERIC_FIX)
     result: CheckResult
     try:
@@ -216,10 +261,62 @@ async def check_base(kind: str, base: MobileBase, timeout_s: float) -> CheckResu
         result = CheckResult(name, False, f"no answer within {timeout_s:g} s{why}", fix)
     except Exception as exc:
         result = CheckResult(name, False, _problem(exc), fix)
-    close_problem = await _bounded(base.close(), CLOSE_TIMEOUT_S)
-    if close_problem and result.ok:
-        result = CheckResult(name, False, f"closing the base failed: {close_problem}", fix)
     return result
+
+
+async def check_speed_profile(
+    kind: str,
+    base: MobileBase,
+    clock: Clock,
+    speed_mps: float = SPEED_CHECK_MPS,
+    settle_s: float = SPEED_CHECK_SETTLE_S,
+    window_s: float = SPEED_CHECK_WINDOW_S,
+) -> CheckResult:
+    """On the open ``base``: ``speed_mps`` straight ahead until the odometry's speed ratio
+    (:class:`~robotapp.common.stopping.SpeedRatio`) is measured, then zero. Fails under
+    :data:`SPEED_CHECK_RATIO`, naming the speed profile the ratio matches; fails too on
+    bumper contact or a base error (after the zero)."""
+    name = f"speed profile ({kind})"
+    ratio = SpeedRatio(window_s, settle_s)
+    start = clock.now()
+    ratio.command(start, speed_mps)
+    first = last = None
+    problem = ""
+    try:
+        async with asyncio.timeout(settle_s + window_s + 3.0):
+            while ratio.ratio is None:
+                await base.set_velocity(speed_mps, 0.0, 0.0)
+                state = await base.state()
+                if state.bumper:
+                    problem = "bumper contact: stopped"
+                    break
+                ratio.odometry(state.stamp, state.pose.x, state.pose.y)
+                first = first or state.pose
+                last = state.pose
+                await clock.sleep(SPEED_CHECK_PERIOD_S)
+    except TimeoutError:
+        problem = f"no steady odometry within {settle_s + window_s + 3.0:g} s"
+    except Exception as exc:
+        problem = _problem(exc)
+    zero_problem = await _bounded(base.set_velocity(0.0, 0.0, 0.0), CLOSE_TIMEOUT_S)
+    if problem or zero_problem:
+        return CheckResult(name, False, problem or f"zero failed: {zero_problem}", GENERIC_FIX)
+    r = ratio.ratio
+    assert r is not None and first is not None and last is not None
+    drove = math.hypot(last.x - first.x, last.y - first.y)
+    what = (
+        f"odometry shows {r:.2f} of the commanded {speed_mps:g} m/s (steady {window_s:g} s, "
+        f"{drove:.2f} m driven; zero sent)"
+    )
+    if r >= SPEED_CHECK_RATIO:
+        return CheckResult(name, True, f"{what}: the base drives at the speed commanded")
+    profile = profile_for_ratio(r)
+    guess = (
+        f"the drive daemon's speed profile is probably {profile!r} ([omnidrive] speed)"
+        if profile is not None
+        else "the base scales or loses speed"
+    )
+    return CheckResult(name, False, f"{what}: {guess}", SPEED_PROFILE_FIX)
 
 
 async def check_speech(
@@ -328,9 +425,11 @@ async def run_checks(
     quiet_speech: bool = False,
     report: Callable[[CheckResult], None] = lambda r: None,
     clock: Clock | None = None,
+    motion_check: bool = False,
 ) -> list[CheckResult]:
     """Build the configured devices and run every check; ``report`` sees each result as
-    soon as it is known. Never raises for a device problem: it is a failed check."""
+    soon as it is known. Never raises for a device problem: it is a failed check.
+    ``motion_check``: also :func:`check_speed_profile` (the robot moves)."""
     from robotapp.runtime.build import resolve_camera_options
 
     clock = clock or MonotonicClock()
@@ -375,7 +474,15 @@ async def run_checks(
             )
         )
     else:
-        done(await check_base(base_kind, base, _device_timeout(timeout_s, config.base)))
+        speed_results: list[CheckResult] = []
+
+        async def speed_check(opened: MobileBase) -> None:
+            speed_results.append(await check_speed_profile(base_kind, opened, clock))
+
+        check = speed_check if motion_check else None
+        done(await check_base(base_kind, base, _device_timeout(timeout_s, config.base), check))
+        for result in speed_results:
+            done(result)
 
     speech_kind = config.speech.kind
     try:
@@ -406,8 +513,10 @@ def run_doctor(
     timeout_s: float = 10.0,
     quiet_speech: bool = False,
     out: TextIO | None = None,
+    motion_check: bool = False,
 ) -> int:
-    """Print the config line and every check's line to ``out``; the exit status."""
+    """Print the config line and every check's line to ``out``; the exit status.
+    ``motion_check``: also the speed-profile check (the robot moves about 0.15 m)."""
     stream = out or sys.stdout
 
     def report(result: CheckResult) -> None:
@@ -415,7 +524,13 @@ def run_doctor(
 
     report(CheckResult("config", True, f"{config.source} validates"))
     results = asyncio.run(
-        run_checks(config, timeout_s=timeout_s, quiet_speech=quiet_speech, report=report)
+        run_checks(
+            config,
+            timeout_s=timeout_s,
+            quiet_speech=quiet_speech,
+            report=report,
+            motion_check=motion_check,
+        )
     )
     failed = [r.name for r in results if not r.ok]
     print(

@@ -34,6 +34,37 @@ acceleration), an odometry pose that has not changed for ``odometry_stall_s`` is
 (``frozen_odometry``, logged once): zeros for ``recover_s``, then one more try; a second
 stall stops the robot until the odometry moves. Any change of the pose clears the fault.
 
+Stopping is not instant (:mod:`robotapp.common.stopping`): the zero reaches the base up
+to t_r after the moment it is decided, and the base then slows at a = ``stop_decel_mps2``
+(the drive daemon's ramp, 0.4 m/s^2), so from speed v it goes on for
+d(v) = v t_r + v^2 / (2 a). With t_r = P_e + ``input_grace_s`` + T + ``stop_latency_s``
+(P_e the estimates' due interval: should the next estimate never come, the
+stale_perception zero is that much later), the planar speed of a command that drives
+forward (vx > 0) is capped, when the app reports the clearance ahead
+(:meth:`MotionGovernor.clearance_updated`, c metres from the base's centre in the frame
+captured at t_c), to
+
+    v_cap = v_fit(c - ``obstacle_margin_m`` - v (t - t_c)),
+    v_fit(D) = -a t_r + sqrt((a t_r)^2 + 2 a D)
+
+(v the larger of the command in force and the odometry's speed; the term v (t - t_c) is
+the way driven since the frame). A cap below the command applies at once (braking is
+never ramped); a cap under 0.05 m/s stops the translation (reason ``obstacle``, turning in
+place stays allowed); a partial cap keeps reason "ok" and says so in the detail. The
+safety stops' details add the stopping distance and time at the odometry's speed.
+
+Scaled speed: a drive daemon whose ``[omnidrive] speed`` is not "normal" scales every
+command (medium 0.75, slow 0.5, snake 0.25). The governor compares the odometry's path
+length with the commanded one (:class:`~robotapp.common.stopping.SpeedRatio`) over
+``scaled_speed_window_s`` of readings taken while the command in force (>= 0.05 m/s) had
+been steady for ``scaled_speed_settle_s``; a ratio r under ``scaled_speed_ratio`` (and
+above 0.1: less is frozen odometry's business) is a warning, not a stop (the robot moves
+slower than asked, and stops within less, never more): :attr:`MotionGovernor.warning`
+("scaled_speed: odometry shows 0.50 of the commanded speed (drive daemon speed profile
+'slow'?)"), appended to :attr:`~MotionGovernor.status_text`, logged and emitted
+(``scaled_speed``) once when it begins and once when a window shows r back above the
+threshold.
+
 :attr:`MotionGovernor.reason` is the short reason ("ok", "stale_camera", ...);
 :attr:`MotionGovernor.status_text` adds why, for STATUS= (e.g.
 ``stale_perception: no estimate for 0.31 s (due every 0.067 s)``).
@@ -56,6 +87,13 @@ from typing import TypeVar
 
 from robotapp.common.limited_log import LimitedLogger
 from robotapp.common.options import option
+from robotapp.common.stopping import (
+    SpeedRatio,
+    profile_for_ratio,
+    speed_within,
+    stopping_distance,
+    stopping_time,
+)
 from robotapp.common.types import ZERO_VELOCITY, BaseState, Pose2D, Velocity
 from robotapp.drivers.base import MobileBase
 from robotapp.drivers.clock import Clock
@@ -159,6 +197,51 @@ class MotionConfig:
     max_backoff_s: float = option(
         2.0, "longest wait between retries after driver errors", min=0.05, max=60.0
     )
+    stop_decel_mps2: float = option(
+        0.4,
+        "the deceleration the base really stops at, for the stopping distance d(v) = v t_r + "
+        "v^2 / (2 a) (robotino_rest: the drive daemon's ramp, 0.4 m/s^2; robotino_serial: its "
+        "[base] stop_decel_mps2; the simulated bases: their max_accel_mps2)",
+        min=0.0,
+        max=5.0,
+        min_exclusive=True,
+    )
+    stop_latency_s: float = option(
+        0.05,
+        "from the governor's zero to the base acting on it (the command's way and the base's "
+        "own cycle), part of the reaction time t_r of the stopping distance",
+        min=0.0,
+        max=1.0,
+    )
+    obstacle_margin_m: float = option(
+        0.3,
+        "with the clearance ahead known (clearance_updated), forward speed is capped so the "
+        "robot stops at least this far from the obstacle, measured from the base's centre "
+        "(the Robotino's radius is 0.23 m)",
+        min=0.0,
+        max=3.0,
+    )
+    scaled_speed_ratio: float = option(
+        0.9,
+        "odometry speed below this fraction of the steady commanded speed is the "
+        "scaled_speed warning (a drive daemon speed profile other than normal: medium 0.75, "
+        "slow 0.5, snake 0.25)",
+        min=0.2,
+        max=1.0,
+    )
+    scaled_speed_window_s: float = option(
+        1.0,
+        "scaled speed: the ratio is measured over this much driving at a steady command",
+        min=0.2,
+        max=30.0,
+    )
+    scaled_speed_settle_s: float = option(
+        1.0,
+        "scaled speed: a command counts as steady this long after it last changed (the "
+        "base's ramp has reached it: 0.4 m/s at the daemon's 0.4 m/s^2 takes 1 s)",
+        min=0.0,
+        max=10.0,
+    )
 
 
 def limit(request: Velocity, previous: Velocity, config: MotionConfig) -> Velocity:
@@ -184,6 +267,12 @@ def limit(request: Velocity, previous: Velocity, config: MotionConfig) -> Veloci
     max_turn_step = config.max_alpha_radps2 * period
     omega = previous.omega + max(-max_turn_step, min(max_turn_step, omega - previous.omega))
     return Velocity(vx, vy, omega)
+
+
+def planar(v: Velocity) -> float:
+    """|(vx, vy)|, 0 for a non-finite velocity."""
+    speed = math.hypot(v.vx, v.vy)
+    return speed if math.isfinite(speed) else 0.0
 
 
 def is_motion(command: Velocity) -> bool:
@@ -263,6 +352,10 @@ class MotionGovernor:
         self._frozen: str | None = None
         self._frozen_until = -math.inf
         self._frozen_stalls = 0
+        # the clearance ahead (m, from the base's centre) and its frame's stamp; None: unknown
+        self._clearance: tuple[float, float] | None = None
+        self._speed_ratio = SpeedRatio(config.scaled_speed_window_s, config.scaled_speed_settle_s)
+        self.warning = ""  # "scaled_speed: ..." while the odometry shows a scaled speed
         self.reason = "starting"
         self.detail = ""
         self.last_state: BaseState | None = None
@@ -282,8 +375,24 @@ class MotionGovernor:
 
     @property
     def status_text(self) -> str:
-        """The reason with why, for STATUS=: ``ok``, ``stale_camera: no frame for ...``."""
-        return f"{self.reason}: {self.detail}" if self.detail else self.reason
+        """The reason with why, for STATUS=: ``ok``, ``stale_camera: no frame for ...``,
+        then ``; `` and the warning, when there is one (``ok; scaled_speed: ...``)."""
+        text = f"{self.reason}: {self.detail}" if self.detail else self.reason
+        return f"{text}; {self.warning}" if self.warning else text
+
+    @property
+    def speed_ratio(self) -> float | None:
+        """The odometry's speed over the steady commanded speed (None: not measured yet)."""
+        return self._speed_ratio.ratio
+
+    def reaction_s(self) -> float:
+        """t_r of the stopping distance (module docstring): P_e + grace + T + latency."""
+        cfg = self.config
+        return self._estimate_period() + cfg.input_grace_s + self.period + cfg.stop_latency_s
+
+    def stopping_distance(self, speed_mps: float) -> float:
+        """d(v) = v t_r + v^2 / (2 a) with this governor's t_r and ``stop_decel_mps2``."""
+        return stopping_distance(speed_mps, self.reaction_s(), self.config.stop_decel_mps2)
 
     # -- inputs -----------------------------------------------------------------
     def request(self, velocity: Velocity) -> None:
@@ -307,6 +416,18 @@ class MotionGovernor:
         now = self.clock.now()
         self._frames.arrived(min(stamp, now) if math.isfinite(stamp) else now)
 
+    def clearance_updated(self, distance_m: float | None, stamp: float) -> None:
+        """The free distance ahead (m, from the base's centre, in the driving corridor) in
+        the frame captured at ``stamp``: None when nothing is in the corridor (no cap), NaN
+        counts as no clearance (0 m). The newest frame's wins."""
+        if self._clearance is not None and stamp < self._clearance[1]:
+            return
+        if distance_m is None:
+            self._clearance = None
+            return
+        value = float(distance_m)
+        self._clearance = (0.0 if math.isnan(value) else value, stamp)
+
     def halt(self) -> None:
         """Every command from now on is zero (a shutdown began). Synchronous: the first
         thing a stop request or a signal does."""
@@ -324,6 +445,13 @@ class MotionGovernor:
             return ZERO_VELOCITY, "shutdown", ""
         if now < self._error_until or state is None:
             return ZERO_VELOCITY, "driver_error", self._error_text
+        command, reason, detail = self._judge_moving(now, state)
+        if command.is_zero() and reason not in ("ok", "obstacle"):
+            return command, reason, detail + self._stopping_note(state)
+        return command, reason, detail
+
+    def _judge_moving(self, now: float, state: BaseState) -> tuple[Velocity, str, str]:
+        """:meth:`judge` past the driver checks: the safety stops, then the request."""
         if state.bumper:
             return ZERO_VELOCITY, "bumper", "bumper contact"
         stale = self._overdue(now, state)
@@ -353,7 +481,45 @@ class MotionGovernor:
             )
         if not self._request.is_finite():
             return ZERO_VELOCITY, "invalid_request", f"{self._request}"
-        return limit(self._request, self._last_sent, self.config), "ok", ""
+        return self._obstacle_cap(now, state, limit(self._request, self._last_sent, self.config))
+
+    def _obstacle_cap(
+        self, now: float, state: BaseState, command: Velocity
+    ) -> tuple[Velocity, str, str]:
+        """``command`` with its planar speed capped to v_cap when it drives forward and the
+        clearance is known (module docstring): (command, "ok" or "obstacle", detail)."""
+        if self._clearance is None or command.vx <= 0.0:
+            return command, "ok", ""
+        clearance, stamp = self._clearance
+        cfg = self.config
+        speed = planar(command)
+        moving = max(planar(self._last_sent), planar(state.velocity))
+        age = max(0.0, now - stamp)
+        free = clearance - cfg.obstacle_margin_m - moving * age
+        cap = speed_within(free, self.reaction_s(), cfg.stop_decel_mps2)
+        if speed <= cap:
+            return command, "ok", ""
+        why = (
+            f"clearance {clearance:.2f} m ({age:.2f} s old), {max(0.0, free):.2f} m free after "
+            f"the {cfg.obstacle_margin_m:g} m margin; stopping from {cap:.2f} m/s takes "
+            f"{self.stopping_distance(cap):.2f} m"
+        )
+        if cap < MOVING_MPS:
+            return Velocity(0.0, 0.0, command.omega), "obstacle", why
+        scale = cap / speed
+        capped = Velocity(command.vx * scale, command.vy * scale, command.omega)
+        return capped, "ok", f"speed capped to {cap:.2f} m/s: {why}"
+
+    def _stopping_note(self, state: BaseState) -> str:
+        """``; stopping from v m/s: about d m, t s`` at the odometry's (or the command's)
+        speed while moving, else nothing."""
+        speed = max(planar(state.velocity), planar(self._last_sent))
+        if speed < MOVING_MPS:
+            return ""
+        cfg = self.config
+        seconds = stopping_time(speed, cfg.stop_latency_s, cfg.stop_decel_mps2)
+        distance = stopping_distance(speed, cfg.stop_latency_s, cfg.stop_decel_mps2)
+        return f"; stopping from {speed:.2f} m/s: about {distance:.2f} m, {seconds:.1f} s"
 
     def _overdue(self, now: float, state: BaseState) -> tuple[str, str] | None:
         """(reason, detail) for the first input past its deadline (module docstring), or None."""
@@ -517,7 +683,32 @@ class MotionGovernor:
         if self._consecutive_errors:  # the base answers again: zeros for recover_s first
             self._error_until = max(self._error_until, now + self.config.recover_s)
         self._watch_odometry(self.clock.now(), state.pose)
+        self._speed_ratio.odometry(state.stamp, state.pose.x, state.pose.y)
+        self._watch_speed_scale()
         return state
+
+    def _watch_speed_scale(self) -> None:
+        """Scaled speed (module docstring): set or clear :attr:`warning` from the ratio."""
+        ratio = self._speed_ratio.ratio
+        if ratio is None or ratio < 0.1:
+            return
+        if ratio >= self.config.scaled_speed_ratio:
+            if self.warning:
+                log.info("odometry shows %.2f of the commanded speed again", ratio)
+                self.events.emit("scaled_speed", ratio=round(ratio, 3), cleared=True)
+                self.warning = ""
+            return
+        profile = profile_for_ratio(ratio)
+        guess = (
+            f"drive daemon speed profile {profile!r}?"
+            if profile is not None
+            else "a drive daemon speed setting, a load or wheel slip?"
+        )
+        first = not self.warning
+        self.warning = f"scaled_speed: odometry shows {ratio:.2f} of the commanded speed ({guess})"
+        if first:
+            log.warning("%s", self.warning)
+            self.events.emit("scaled_speed", ratio=round(ratio, 3), profile=profile)
 
     async def _send(self, command: Velocity) -> bool:
         """``command`` to the base (bounded); False after a driver failure."""
@@ -530,6 +721,7 @@ class MotionGovernor:
             return False
         self._last_sent = command
         self.sent += 1
+        self._speed_ratio.command(self.clock.now(), planar(command))
         if not is_motion(command):
             self._moving_since = None
         elif self._moving_since is None:
@@ -580,6 +772,7 @@ class MotionGovernor:
         self._next_try = now + backoff if self._consecutive_errors > 1 else now
         self._last_sent = ZERO_VELOCITY  # resume from rest: the base may have stopped itself
         self._moving_since = None
+        self._speed_ratio.command(now, 0.0)
         self._set_reason("driver_error", self._error_text)
         self._error_log.error(
             "base %s failed (%s: %s), %d in a row; stopping motors, retry in %.2f s",

@@ -4,7 +4,9 @@
   checked each one), each one's stamp to the governor (its frame deadline), and to the
   recorder when recording (it only queues them); a failing camera is restarted with
   backoff, never ends the run. A stream that ends without one usable frame since the
-  camera (re)started is a failure (exit status 1).
+  camera (re)started is a failure (exit status 1). A stream that ends is drained first
+  (:func:`drain`): the frame perception holds, the behaviour's decision on the last
+  estimate and the prompts queued are finished before the run stops.
 - :func:`behavior_loop`: for each new estimate, the behaviour's Decision: its velocity to
   the governor, its events to the event log, its prompts to the speech queue.
 - :func:`speech_loop`: prompts to the speaker, one at a time; a failing speaker is logged.
@@ -14,7 +16,9 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
+import time
 from typing import TYPE_CHECKING
 
 from robotapp.common.limited_log import LimitedLogger
@@ -26,6 +30,11 @@ if TYPE_CHECKING:
     from robotapp.runtime.recorder import FrameRecorder
 
 log = logging.getLogger("robotapp")
+
+#: At the end of a stream, how long (real time) the run may wait for perception, the
+#: behaviour and speech to use what it delivered (:func:`drain`), and how often it looks.
+DRAIN_S = 3.0
+DRAIN_POLL_S = 0.01
 
 
 async def camera_loop(app: App) -> None:
@@ -48,6 +57,7 @@ async def camera_loop(app: App) -> None:
                 failures = 0
                 app.camera_state = "ok"
             if delivered:
+                await drain(app)
                 app.request_stop("camera stream ended")
             else:
                 _no_usable_frame(app)
@@ -71,6 +81,32 @@ async def camera_loop(app: App) -> None:
                 app.governor.camera_started(app.camera.nominal_fps)
             except Exception as start_exc:
                 log.error("camera restart failed: %s", start_exc)
+
+
+async def drain(app: App, timeout_s: float = DRAIN_S) -> bool:
+    """The stream ended: let what it delivered be used before the run stops, for at most
+    ``timeout_s`` of real time. Done when perception holds no frame (mailbox empty, the
+    worker idle, every estimate handed over), the behaviour has decided on the newest
+    estimate, and the speech queue is spoken (``speech.join()``). Waits on the app's clock,
+    so a virtual clock advances meanwhile. True when it drained, False at the time limit."""
+    deadline = time.monotonic() + timeout_s
+
+    def settled() -> bool:
+        worker = app.worker
+        handed = app.estimates >= worker.stats.processed
+        decided = app.latest_estimate is None or app.decided is app.latest_estimate
+        return not app.mailbox.full and not worker.busy and handed and decided
+
+    while not settled():
+        if time.monotonic() >= deadline:
+            return False
+        await app.clock.sleep(DRAIN_POLL_S)
+    try:
+        async with asyncio.timeout(max(0.0, deadline - time.monotonic())):
+            await app.speech.join()
+    except TimeoutError:
+        return False
+    return True
 
 
 def _no_usable_frame(app: App) -> None:
@@ -125,6 +161,7 @@ async def behavior_loop(app: App) -> None:
             log.info("behaviour: %s -> %s", app.behavior_state or "-", decision.state)
             app.events.emit("behaviour", state=decision.state, previous=app.behavior_state)
             app.behavior_state = decision.state
+        app.decided = estimate
 
 
 async def speech_loop(app: App) -> None:
@@ -137,7 +174,10 @@ async def speech_loop(app: App) -> None:
             log.warning("speech failed for %r: %s", text, exc or type(exc).__name__)
             app.events.emit("say_failed", text=text, error=str(exc) or type(exc).__name__)
             continue
-        app.spoken += 1
+        else:
+            app.spoken += 1
+        finally:
+            app.speech.task_done()  # drain() waits for every prompt queued
         app.events.emit("say", text=text)
 
 
