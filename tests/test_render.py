@@ -359,3 +359,23 @@ def test_a_person_in_the_edge_band_is_not_visible_to_the_depth_camera() -> None:
     assert cut.visible_box is not None and cut.visible_box[0] >= band
     # truncated by the band like by the image's edge, not occluded
     assert cut.visible_fraction > 0.95
+
+
+def test_a_mount_with_roll_tilts_the_horizon_and_mirrors_with_its_sign() -> None:
+    """``DepthRenderer(mount=...)`` (the training scenes' roll, which a scenario cannot
+    give): the floor's far edge is tilted by the roll, and -roll mirrors the image."""
+    from robotapp.common.types import CameraMount
+
+    sensor = SensorSpec(noise="none", max_range_m=20.0)
+
+    def floor_rows(roll_deg: float) -> np.ndarray:
+        mount = CameraMount(z=1.0, roll=math.radians(roll_deg))
+        depth = DepthRenderer(sensor, mount=mount).render(Pose2D(), [], 0).depth_m
+        return (depth > 0).sum(axis=0)  # floor pixels per column
+
+    level, right, left = floor_rows(0.0), floor_rows(3.0), floor_rows(-3.0)
+    assert level.max() - level.min() <= 1
+    # the horizon drops by fx tan(3 deg) = 28 px per 540 px across the image
+    tilt = (right[900] - right[60]) / 840
+    assert abs(tilt) == pytest.approx(math.tan(math.radians(3.0)), rel=0.1)
+    assert np.abs(right - left[::-1]).max() <= 2

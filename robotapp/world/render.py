@@ -17,11 +17,17 @@ Per frame (:meth:`DepthRenderer.render`):
    dips into it, do not count); the nearest of static hit, floor and
    the people's hits is the first hit of the complete world. One BVH build and two
    casts per frame, and the unoccluded coverage for ``visible_fraction`` is exact.
-5. Depth per sample: "none" = exact z; "kinect2" = :func:`robotapp.world.noise.apply_kinect2`.
-   Then, for both, readings with z < min_range_m or z > max_range_m become 0.
+5. Depth per sample: "none" = exact z; "kinect2" = the renderer's sensor model (option
+   ``noise``: by default the Kinect v2 time-of-flight model
+   :class:`robotapp.world.sensor_tof.ToFNoise`; or
+   :class:`robotapp.world.sensor_structured_light.StructuredLightNoise`; the cameras
+   and their models: :mod:`robotapp.world.sensor_models`), given the incidence, the
+   normals, the rays, the sample columns and each sample's albedo (static surfaces 1,
+   each person's clothing :func:`person_albedo`). Then, for both, readings with
+   z < min_range_m or z > max_range_m become 0.
 6. Nearest-neighbour resampling to the output size; for "kinect2" the left and
-   right bands (:func:`robotapp.world.noise.edge_band_px`, 100 px at 960) become 0.
-   "none" has no bands.
+   right bands (:func:`robotapp.world.noise.edge_band_px`, the model's
+   ``band_fraction``: 100 px at 960 for the Kinect v2) become 0. "none" has no bands.
 
 Ground truth (:class:`~robotapp.world.spec.PersonTruth`), from the geometry, before
 any noise or dropout (so it is the same for both noise models away from the edge
@@ -52,13 +58,14 @@ import numpy as np
 import open3d as o3d
 
 from robotapp.common.geometry import inverse_transform, world_from_optical
-from robotapp.common.types import Pose2D
+from robotapp.common.types import CameraMount, Pose2D
 from robotapp.world.bodies import person_mesh
 from robotapp.world.camera_model import (
     RayGrid,
     projected_box,
 )
-from robotapp.world.noise import Kinect2Noise, apply_kinect2, edge_band_px
+from robotapp.world.noise import Kinect2Noise, SensorNoise, edge_band_px
+from robotapp.world.sensor_geometry import SampleGeometry
 from robotapp.world.spec import (
     NOISE_CHOICES,
     BoxSpec,
@@ -71,6 +78,12 @@ from robotapp.world.spec import (
 WALL_THICKNESS_M = 0.05
 NEAR_M = 0.01  # vertices nearer than this (optical z) do not count for the amodal box
 ALONE_SPACING_M = 100.0
+#: Clothing reflectance in the near infrared: a person's is dark (albedo drawn from
+#: DARK_ALBEDO) with probability DARK_CLOTHING, else drawn from BRIGHT_ALBEDO. Dark
+#: clothing and hair are where real Kinect v2 frames lose readings on a body.
+DARK_CLOTHING = 0.2
+DARK_ALBEDO = (0.15, 0.35)
+BRIGHT_ALBEDO = (0.5, 1.0)
 _BOX_TRIS = np.array(
     [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
      [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]],
@@ -87,6 +100,13 @@ def _box_mesh(cx: float, cy: float, sx: float, sy: float, sz: float, yaw: float)
             x, y = lx * sx / 2, ly * sy / 2
             corners.append((cx + c * x - s * y, cy + s * x + c * y, z))
     return np.array(corners, dtype=np.float32)
+
+
+def person_albedo(seed: int, person_id: int) -> float:
+    """The albedo of a person's clothing (:data:`DARK_CLOTHING`), fixed by (seed, id)."""
+    rng = np.random.default_rng([seed % 2**63, person_id % 2**63, 3])
+    lo, hi = DARK_ALBEDO if rng.random() < DARK_CLOTHING else BRIGHT_ALBEDO
+    return float(rng.uniform(lo, hi))
 
 
 def static_mesh(
@@ -144,9 +164,12 @@ class DepthRenderer:
 
     ``ray_step``: output pixels per cast ray in each direction (2: 480x270 rays at
     960x540; 1: one ray per pixel). ``threads``: open3d ray-casting threads (0 = all
-    cores). ``noise``: parameters of the "kinect2" model (default
-    :class:`~robotapp.world.noise.Kinect2Noise`). Static geometry is fixed at
-    construction; :meth:`render` may be called with any robot pose and people.
+    cores). ``noise``: the sensor model of "kinect2" (default
+    :class:`~robotapp.world.noise.Kinect2Noise`, the Kinect v2; any model of
+    :mod:`robotapp.world.sensor_models`). ``mount``: the camera's pose on the base
+    instead of the sensor spec's (e.g. with a roll, which a scenario cannot give).
+    Static geometry is fixed at construction; :meth:`render` may be called with any
+    robot pose and people.
     """
 
     def __init__(
@@ -158,16 +181,17 @@ class DepthRenderer:
         *,
         ray_step: int = 2,
         threads: int = 0,
-        noise: Kinect2Noise | None = None,
+        noise: SensorNoise | None = None,
+        mount: CameraMount | None = None,
     ) -> None:
         if sensor.noise not in NOISE_CHOICES:
             raise ValueError(f"sensor.noise {sensor.noise!r}: expected one of {NOISE_CHOICES}")
         self.sensor = sensor
         self.intrinsics = sensor.intrinsics()
-        self.mount = sensor.mount()
+        self.mount = mount or sensor.mount()
         self.seed = seed
         self.threads = threads
-        self.noise = noise or Kinect2Noise()
+        self.noise: SensorNoise = noise or Kinect2Noise()
         self.grid = RayGrid.build(self.intrinsics, ray_step)
         self._static = static_mesh(tuple(walls), tuple(boxes))
         self._static_scene: o3d.t.geometry.RaycastingScene | None = None
@@ -217,11 +241,8 @@ class DepthRenderer:
         t2 = time.perf_counter()
 
         if normal is not None:
-            dirs = self._rays[:, 3:].reshape(g.rows, g.cols, 3)
-            cos_inc = np.abs(np.einsum("ijk,ijk->ij", normal, dirs))
-            cos_inc = np.where(hit, cos_inc / g.dir_norm.reshape(g.rows, g.cols), 1.0)
             rng = np.random.default_rng([self.seed % 2**63, frame_index % 2**63])
-            z = apply_kinect2(z, cos_inc, rng, self.noise)
+            z = self.noise.apply(z, self._geometry(normal, hit, labels, people), rng)
         z[(z < s.min_range_m) | (z > s.max_range_m)] = 0.0
         depth = g.upsample(z)
         if noisy:
@@ -235,6 +256,23 @@ class DepthRenderer:
         t4 = time.perf_counter()
         self.timings = {"static": t1 - t0, "people": t2 - t1, "depth": t3 - t2, "truth": t4 - t3}
         return RenderResult(depth, truth, rot, centre, g, labels, ids)
+
+    def _geometry(
+        self, normal: np.ndarray, hit: np.ndarray, labels: np.ndarray, people: list[PersonState]
+    ) -> SampleGeometry:
+        """What the sensor model knows of the samples (:class:`SampleGeometry`)."""
+        g = self.grid
+        dirs = self._rays[:, 3:].reshape(g.rows, g.cols, 3)
+        cos_inc = np.abs(np.einsum("ijk,ijk->ij", normal, dirs))
+        cos_inc = np.where(hit, cos_inc / g.dir_norm.reshape(g.rows, g.cols), 1.0)
+        albedo = None
+        if people and labels.any():
+            table = np.array(
+                [1.0] + [person_albedo(self.seed, p.id) for p in people], dtype=np.float32
+            )
+            albedo = table[labels]
+        u_px = (np.arange(g.cols) + 0.5) * self.intrinsics.width / g.cols - 0.5
+        return SampleGeometry(cos_inc, dirs, normal, albedo, u_px, self.intrinsics.fx)
 
     def _blind_columns(self) -> np.ndarray:
         """(cols,) bool: sample columns all of whose output pixels lie in the edge bands."""

@@ -1,6 +1,7 @@
 """``robotapp dataset synth``: many random scenes, rendered in parallel, split by scene.
 
-Scene i (:func:`~robotapp.tools.datasets.random_scenes.random_scenario`) has
+Scene i (:func:`~robotapp.tools.datasets.random_scenes.random_scene`: the scenario, its
+camera with that camera's sensor model, and the mount's roll) has
 ``frames_per_scene`` frames at 5 frames/s (the last scene fewer, so the total is
 exactly ``frames``) and goes to the split :func:`~robotapp.tools.datasets.random_scenes.split_of`
 gives it. Output, by ``fmt``:
@@ -34,7 +35,12 @@ from pathlib import Path
 
 from robotapp import __version__
 from robotapp.tools.datasets.mobilityaids import MobilityAidsWriter
-from robotapp.tools.datasets.random_scenes import GENERATOR_REVISION, random_scenario, split_of
+from robotapp.tools.datasets.random_scenes import (
+    CAMERA_WEIGHTS,
+    GENERATOR_REVISION,
+    random_scene,
+    split_of,
+)
 from robotapp.tools.datasets.synth import (
     MobilityAidsSink,
     RecordingSink,
@@ -45,6 +51,8 @@ from robotapp.world.spec import SensorSpec
 
 SPLITS = ("train", "val", "test")
 SCENE_FPS = 5.0
+#: The MobilityAids layout has one camera_calibration.txt: its scenes use one camera.
+MOBILITYAIDS_CAMERAS = ("kinect2_qhd",)
 
 
 @dataclass(frozen=True)
@@ -71,18 +79,25 @@ class _CountingSink:
         self.sink.close()
 
 
-def render_scene(out: Path, seed: int, index: int, frames: int, fmt: str) -> SceneResult:
-    """Render scene ``index`` (a worker process's job)."""
-    scenario = random_scenario(seed, index, frames, SCENE_FPS)
+def render_scene(
+    out: Path, seed: int, index: int, frames: int, fmt: str, cameras: tuple[str, ...] | None = None
+) -> SceneResult:
+    """Render scene ``index`` (a worker process's job); its camera is drawn among
+    ``cameras`` (default: all for recordings; the Kinect v2 for the MobilityAids layout,
+    which has one camera calibration for all its frames)."""
+    if cameras is None and fmt == "mobilityaids":
+        cameras = MOBILITYAIDS_CAMERAS
+    drawn = random_scene(seed, index, frames, SCENE_FPS, cameras)
+    scenario = drawn.scenario
     split = split_of(index, seed)
     if fmt == "mobilityaids":
         sink: MobilityAidsSink | RecordingSink = MobilityAidsSink(
             out, scenario, image_set="", epoch_s=1.5e9 + 1000.0 * index
         )
     else:
-        sink = RecordingSink(out / split / scenario.name, scenario)
+        sink = RecordingSink(out / split / scenario.name, scenario, drawn.mount())
     counting = _CountingSink(sink)
-    synthesise(scenario, counting)
+    synthesise(scenario, counting, renderer_options=drawn.renderer_options())
     names = tuple(sink.names) if isinstance(sink, MobilityAidsSink) else (scenario.name,)
     return SceneResult(index, split, frames, names, dict(counting.classes))
 
@@ -95,8 +110,10 @@ def synth_dataset(
     frames_per_scene: int = 10,
     fmt: str = "recording",
     progress: Callable[[int, int], None] | None = None,
+    cameras: tuple[str, ...] | None = None,
 ) -> dict[str, object]:
-    """Render ``frames`` frames of random scenes into ``out``; returns the manifest."""
+    """Render ``frames`` frames of random scenes into ``out``; returns the manifest.
+    ``cameras``: the camera names drawn from (:func:`render_scene` says the default)."""
     if frames < 1 or frames_per_scene < 1 or workers < 1:
         raise ValueError("frames, frames_per_scene and workers must be >= 1")
     if fmt not in ("mobilityaids", "recording"):
@@ -109,7 +126,7 @@ def synth_dataset(
     done = 0
     if workers == 1:
         for i, size in enumerate(sizes):
-            results.append(render_scene(out, seed, i, size, fmt))
+            results.append(render_scene(out, seed, i, size, fmt, cameras))
             done += size
             if progress:
                 progress(done, frames)
@@ -117,7 +134,8 @@ def synth_dataset(
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(workers, mp_context=context) as pool:
             futures = [
-                pool.submit(render_scene, out, seed, i, size, fmt) for i, size in enumerate(sizes)
+                pool.submit(render_scene, out, seed, i, size, fmt, cameras)
+                for i, size in enumerate(sizes)
             ]
             for future in as_completed(futures):
                 result = future.result()
@@ -138,6 +156,9 @@ def synth_dataset(
         "scenes": scenes,
         "frames_per_scene": frames_per_scene,
         "fps": SCENE_FPS,
+        "cameras": list(
+            cameras or (MOBILITYAIDS_CAMERAS if fmt == "mobilityaids" else CAMERA_WEIGHTS)
+        ),
         "splits": {
             split: {
                 "scenes": sum(r.split == split for r in results),

@@ -14,15 +14,15 @@ Writing (PNG encoding) runs in one thread beside the rendering, so the two overl
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from robotapp.common.types import Pose2D
+from robotapp.common.types import CameraMount, Pose2D
 from robotapp.drivers.playback.recording import RecordingWriter
 from robotapp.tools.datasets.annotations import Annotation
 from robotapp.tools.datasets.mobilityaids import MobilityAidsWriter, frame_name
@@ -45,11 +45,11 @@ class FrameSink(Protocol):
 class RecordingSink:
     """The project's recording format, ground truth in every frame's ``truth``."""
 
-    def __init__(self, out: Path, scenario: Scenario) -> None:
+    def __init__(self, out: Path, scenario: Scenario, mount: CameraMount | None = None) -> None:
         self.writer = RecordingWriter(
             out,
             scenario.sensor.intrinsics(),
-            scenario.sensor.mount(),
+            mount or scenario.sensor.mount(),
             scenario.fps,
             source=f"robotapp synth: scenario {scenario.name!r} seed {scenario.seed}"
             + (f" ({scenario.source})" if scenario.source else ""),
@@ -121,10 +121,15 @@ def synthesise(
     scenario: Scenario,
     sink: FrameSink,
     progress: Callable[[int, int], None] | None = None,
+    renderer_options: Mapping[str, Any] | None = None,
 ) -> SynthStats:
-    """Render every frame of ``scenario`` into ``sink`` (which is closed at the end)."""
+    """Render every frame of ``scenario`` into ``sink`` (which is closed at the end);
+    ``renderer_options``: keyword options of the renderer (the sensor model, ray step,
+    mount of a :class:`~robotapp.tools.datasets.random_scenes.RandomScene`)."""
     motion = PeopleMotion(scenario, open_loop=True)
-    renderer = DepthRenderer(scenario.sensor, scenario.walls, scenario.boxes, scenario.seed)
+    renderer = DepthRenderer(
+        scenario.sensor, scenario.walls, scenario.boxes, scenario.seed, **(renderer_options or {})
+    )
     count = round(scenario.duration_s * scenario.fps)
     stats = SynthStats()
     started = time.perf_counter()
