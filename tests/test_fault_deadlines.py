@@ -340,6 +340,27 @@ async def test_a_robot_that_never_moves_tries_once_more_then_stays_stopped(
     assert len(errors) == 1 and "frozen odometry" in errors[0].getMessage()
 
 
+def test_a_camera_that_drops_most_frames_is_not_learnt_as_a_slow_one() -> None:
+    """A camera that does not say its rate, 30 frames/s, then only one frame in ten: the
+    gaps (0.33 s) are not learnt as its rate, so each one stays a stale_camera stop."""
+    clock = ManualClock()
+    base = KinematicBase(KinematicBaseConfig(), clock)
+    gov = MotionGovernor(MotionConfig(), base, clock)
+    for _ in range(10):
+        clock.t += 1 / 30
+        gov.frame_arrived(clock.now())
+    assert gov._frames.period() == pytest.approx(1 / 30)
+    for _ in range(20):
+        clock.t += 10 / 30
+        gov.frame_arrived(clock.now())
+    assert gov._frames.period() == pytest.approx(1 / 30)
+    gov.perception_updated(clock.now())
+    gov.request(Velocity(0.2, 0, 0))
+    clock.t += 0.2
+    state = BaseState(clock.now(), Pose2D(), Velocity())
+    assert gov.judge(clock.now(), state)[1] == "stale_camera"
+
+
 def test_the_deadline_rule_nominal_measured_and_default_rates() -> None:
     """Frames due every 1 / nominal_fps, else the median of recent intervals, else the
     default; estimates as often as frames or their own slower rate; odometry every

@@ -116,6 +116,9 @@ ODOMETRY_TRIES = 2
 #: are needed before the measurement is used.
 RATE_WINDOW = 15
 RATE_MIN_SAMPLES = 3
+#: Once a camera's rate is measured, a frame interval longer than this many times it is a
+#: gap, not learnt (InputRate).
+RATE_LEARN_FACTOR = 2.0
 #: A deadline wake-up comes this much after the deadline, so the check sees it passed.
 _WAKE_EPS_S = 1e-4
 
@@ -287,13 +290,19 @@ def _moved(a: Pose2D, b: Pose2D) -> bool:
 
 class InputRate:
     """When an input last arrived and how often it is due: every ``nominal`` s when its
-    source says, else the median of its last ``RATE_WINDOW`` intervals (those up to
-    ``max_interval``: longer ones are outages, not its rate) once there are
-    ``RATE_MIN_SAMPLES``, else every ``default`` s."""
+    source says, else the median of its last ``RATE_WINDOW`` intervals once there are
+    ``RATE_MIN_SAMPLES``, else every ``default`` s. Learnt are intervals up to
+    ``max_interval`` and, with ``learn_factor`` k, once the rate is measured, up to k times
+    it: a longer one is a gap (the deadline passed), not the rate. For camera frames (a
+    sensor's rate is fixed), so a camera that drops most of its frames is never taken for
+    a slow one; not for estimates, whose rate follows the perception's load."""
 
-    def __init__(self, default: float, max_interval: float) -> None:
+    def __init__(
+        self, default: float, max_interval: float, learn_factor: float | None = None
+    ) -> None:
         self.default = default
         self.max_interval = max_interval
+        self.learn_factor = learn_factor
         self.nominal: float | None = None
         self.last = -math.inf  # when the newest arrived
         self._intervals: deque[float] = deque(maxlen=RATE_WINDOW)
@@ -304,7 +313,10 @@ class InputRate:
 
     def arrived(self, t: float) -> None:
         gap = t - self.last
-        if 0.0 < gap <= self.max_interval:
+        limit = self.max_interval
+        if self.learn_factor is not None and len(self._intervals) >= RATE_MIN_SAMPLES:
+            limit = min(limit, self.learn_factor * statistics.median(self._intervals))
+        if 0.0 < gap <= limit:
             self._intervals.append(gap)
         self.last = max(self.last, t)
 
@@ -335,7 +347,7 @@ class MotionGovernor:
         self._request_time = -math.inf
         self._perception_stamp = -math.inf
         default_period = 1.0 / config.default_camera_rate_hz
-        self._frames = InputRate(default_period, config.perception_timeout_s)
+        self._frames = InputRate(default_period, config.perception_timeout_s, RATE_LEARN_FACTOR)
         self._estimates = InputRate(default_period, config.perception_timeout_s)
         self._last_sent = ZERO_VELOCITY
         self._error_until = -math.inf  # zeros until then, after a driver error
