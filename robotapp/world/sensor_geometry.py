@@ -67,3 +67,25 @@ def grazing_failures(
     weak = np.flatnonzero((signal < np.cos(np.radians(g0))).ravel() & (z.ravel() > 0))
     theta = np.degrees(np.arccos(np.clip(signal.ravel()[weak], 0.0, 1.0)))
     return weak[rng.random(len(weak)) < (theta - g0) / (g1 - g0)]
+
+
+def edge_effects(
+    out: np.ndarray,
+    z: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    jump_m: float,
+    jump_rel: float,
+    flying: float,
+    holes: float,
+) -> None:
+    """At the edge samples of ``z`` (:func:`edge_samples`), in ``out`` in place: with
+    probability ``flying`` a flying pixel, z_f + (0.1 + 0.8 u) (z_other - z_f) with u
+    uniform, a depth between the two surfaces; with probability ``holes`` no reading."""
+    er, ec, other = edge_samples(z, jump_m, jump_rel)
+    u = rng.random((2, len(er)))
+    fly = (u[0] < flying) & (out[er, ec] > 0)
+    zf = out[er[fly], ec[fly]]
+    out[er[fly], ec[fly]] = zf + (0.1 + 0.8 * u[1][fly]) * (other[fly] - zf)
+    hole = (u[0] >= flying) & (u[0] < flying + holes)
+    out[er[hole], ec[hole]] = 0.0

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robotapp.world.sensor_geometry import SampleGeometry, edge_samples, grazing_failures
+from robotapp.world.sensor_geometry import SampleGeometry, edge_effects, grazing_failures
 
 
 @dataclass(frozen=True)
@@ -108,13 +108,15 @@ def apply_structured_light(
     signal = geometry.cos_incidence if albedo is None else geometry.cos_incidence * albedo
     out.ravel()[grazing_failures(z, signal, rng, params.grazing_deg)] = 0.0
 
-    er, ec, other = edge_samples(z, params.edge_jump_m, params.edge_jump_rel)
-    u = rng.random((2, len(er)))
-    fly = (u[0] < params.flying) & (out[er, ec] > 0)
-    zf = out[er[fly], ec[fly]]
-    out[er[fly], ec[fly]] = zf + (0.1 + 0.8 * u[1][fly]) * (other[fly] - zf)
-    hole = (u[0] >= params.flying) & (u[0] < params.flying + params.holes)
-    out[er[hole], ec[hole]] = 0.0
+    edge_effects(
+        out,
+        z,
+        rng,
+        jump_m=params.edge_jump_m,
+        jump_rel=params.edge_jump_rel,
+        flying=params.flying,
+        holes=params.holes,
+    )
 
     valid = out > 0
     w = np.where(valid, 1.0 / np.where(valid, out, 1.0), 0.0) + params.noise_inv * gauss

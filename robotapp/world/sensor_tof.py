@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy import ndimage
 
-from robotapp.world.sensor_geometry import SampleGeometry, edge_samples, grazing_failures
+from robotapp.world.sensor_geometry import SampleGeometry, edge_effects, grazing_failures
 
 CORNER_COS = float(np.cos(np.radians(30.0)))  # normals further apart than this: a corner
 MULTIPATH_STRIDE = 4  # corners are looked for on every 4th sample (see multipath_bias)
@@ -152,13 +152,15 @@ def apply_tof(
     signal = geometry.cos_incidence if albedo is None else geometry.cos_incidence * albedo
     out.ravel()[grazing_failures(z, signal, rng, params.grazing_deg)] = 0.0
 
-    er, ec, other = edge_samples(z, params.edge_jump_m, params.edge_jump_rel)
-    u = rng.random((2, len(er)))
-    fly = (u[0] < params.flying) & (out[er, ec] > 0)
-    zf = out[er[fly], ec[fly]]
-    out[er[fly], ec[fly]] = zf + (0.1 + 0.8 * u[1][fly]) * (other[fly] - zf)
-    hole = (u[0] >= params.flying) & (u[0] < params.flying + params.holes)
-    out[er[hole], ec[hole]] = 0.0
+    edge_effects(
+        out,
+        z,
+        rng,
+        jump_m=params.edge_jump_m,
+        jump_rel=params.edge_jump_rel,
+        flying=params.flying,
+        holes=params.holes,
+    )
 
     bias = multipath_bias(z, geometry, params)
     if bias is not None:
