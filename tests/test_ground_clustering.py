@@ -292,8 +292,9 @@ def test_a_person_by_a_wall_is_a_segment_of_their_own(gap: float) -> None:
     near = [s for s in found if math.dist(s.footprint_base, (people[0].x, people[0].y)) < 0.3]
     assert len(near) == 1, [s.footprint_base for s in found]
     assert 1.5 < near[0].height_m < 1.9
-    # without the wall removal the person is part of the over-long wall segment (dropped)
-    merged = cluster(pts[keep], pix[keep], spec.mount(), ClusterConfig(wall_min_length_m=0))
+    # without the wall rules the person is part of the over-long wall segment (dropped)
+    bare = ClusterConfig(wall_min_length_m=0, tall_m=0)
+    merged = cluster(pts[keep], pix[keep], spec.mount(), bare)
     assert not [s for s in merged if math.dist(s.footprint_base, (people[0].x, people[0].y)) < 0.3]
 
 

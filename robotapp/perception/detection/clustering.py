@@ -13,14 +13,31 @@ geometry`), and labelled by one of two methods:
   ``cluster_dbscan(eps, min_points)`` on the voxel centres, each point takes its
   voxel's label (DBSCAN noise = no segment).
 
-Walls ("grid" only): a component too long to be a person has the cells of up to three
-straight lines (2-D RANSAC on its cell centres, :func:`_wall_cells`) removed and is
-labelled again, so a person by a wall becomes a segment of their own
-(``wall_min_length_m`` = 0 disables).
+Walls and tall structures ("grid" only; both ours, not the paper's,
+:mod:`~robotapp.perception.detection.walls`), so that a person by a wall, a cabinet or
+a door frame becomes a segment of their own:
+
+1. straight walls, found on the cells of all the points: a component too long to be a
+   person has the cells of up to three straight lines (2-D RANSAC on its cell centres,
+   :func:`~robotapp.perception.detection.walls.line_wall_cells`) removed; where the
+   component has cells with >= ``tall_min_points`` points above ``tall_m``, the lines
+   run through those and only their ends (a wall whose top leaves the view) are removed
+   (``wall_min_length_m`` = 0 disables);
+2. tall structures: every point on the rays (polar floor cells about the camera) of a
+   structure reaching above ``tall_m`` = 2.1 m, at its range +- one cell, is dropped
+   (:func:`~robotapp.perception.detection.walls.tall_structure_points`; ``tall_m`` = 0
+   disables); the cells are then labelled again.
 
 Then a low cluster (top < ``attach_below_m``) whose footprint mean (x, y) is within
 ``attach_m`` of a taller cluster's is merged into the nearest one (both methods): a
 walker frame or a pushed wheelchair belongs to its person (``attach_m`` = 0 disables).
+
+Then ("grid" only; ours, the paper assumes one person per segment) a label wider than
+one person along its principal floor axis is split at the valley of its height profile
+between two standing-height peaks (:mod:`~robotapp.perception.detection.split`,
+``split``; ``SplitRule(max_parts=1)`` disables): two people side by side or one just
+behind the other become two segments, a wheelchair, walker or crutches user, or a
+pushed wheelchair with its pusher, stays one.
 
 Per label L with point set P_L (n = |P_L|, base-frame points q, pixels (u, v)):
 centroid_optical = mean p, centroid_base = mean q, footprint_base = mean (q_x, q_y),
@@ -43,7 +60,7 @@ index = position in the list.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import open3d as o3d
@@ -51,7 +68,9 @@ from scipy import ndimage
 
 from robotapp.common.geometry import base_from_optical, finite_rows, transform
 from robotapp.common.types import CameraMount
+from robotapp.perception.detection.split import Cells, SplitRule, split_wide
 from robotapp.perception.detection.types import Segment
+from robotapp.perception.detection.walls import line_wall_cells, tall_structure_points
 
 METHODS = ("grid", "dbscan")
 
@@ -79,6 +98,14 @@ class ClusterConfig:
     #: Kinect v2 registered qHD's; :func:`for_camera` scales them to another camera
     counts_focal_px: float = 540.686
     wall_band_m: float = 0.15
+    #: tall structures (:func:`~robotapp.perception.detection.walls.tall_structure_points`):
+    #: polar cells with >= ``tall_min_points`` points above ``tall_m``; ``tall_m`` = 0
+    #: disables
+    tall_m: float = 2.1
+    tall_min_points: int = 2
+    #: the valley split of segments wider than one person (:mod:`~robotapp.perception.
+    #: detection.split`); ``SplitRule(max_parts=1)`` disables
+    split: SplitRule = field(default_factory=SplitRule)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -151,8 +178,9 @@ def _extent(xy: np.ndarray) -> float:
 def for_camera(config: ClusterConfig, fx: float, fy: float) -> ClusterConfig:
     """``config`` with its point counts for a camera of focal lengths fx, fy (px): a
     surface at depth z covers fx fy A / z^2 pixels, so each count scales by
-    k = fx fy / counts_focal_px^2 (``min_points`` k, ``min_cell_points`` max(1, round(6 k)));
-    ``config`` itself when k = 1 (the Kinect v2 qHD)."""
+    k = fx fy / counts_focal_px^2 (``min_points`` k, ``min_cell_points`` max(1, round(6 k)),
+    ``tall_min_points`` max(1, round(2 k))); ``config`` itself when k = 1 (the Kinect v2
+    qHD)."""
     k = fx * fy / config.counts_focal_px**2
     if abs(k - 1.0) < 1e-9:
         return config
@@ -160,6 +188,7 @@ def for_camera(config: ClusterConfig, fx: float, fy: float) -> ClusterConfig:
         config,
         min_points=max(1, round(config.min_points * k)),
         min_cell_points=max(1, round(config.min_cell_points * k)),
+        tall_min_points=max(1, round(config.tall_min_points * k)),
     )
 
 
@@ -169,49 +198,6 @@ def min_points(config: ClusterConfig, z: np.ndarray) -> np.ndarray:
     fall as 1/z^2 (a person at 8 m keeps 60-80 points at step 2)."""
     z = np.maximum(np.asarray(z, np.float64), 1e-3)
     return config.min_points * np.minimum(1.0, (config.min_points_range_m / z) ** 2)
-
-
-def _wall_cells(lab_img: np.ndarray, cell: float, config: ClusterConfig) -> np.ndarray:
-    """Cells of straight walls inside components too long to be a person.
-
-    For each component whose bounding diagonal exceeds ``max_extent_m``: a 2-D line
-    RANSAC on its cell centres (64 deterministic trials, inliers within
-    ``wall_band_m``); the line's inliers are wall cells if they span at least
-    ``wall_min_length_m``; repeated up to three times on the remaining cells (a corner).
-    Removing them splits a person standing by a wall from it (the two would otherwise
-    be one over-long segment, which is dropped)."""
-    walls = np.zeros(lab_img.shape, bool)
-    for k, box in enumerate(ndimage.find_objects(lab_img), start=1):
-        if box is None:
-            continue
-        dims = [sl.stop - sl.start for sl in box]
-        if np.hypot(*dims) * cell <= config.max_extent_m:
-            continue
-        ii, jj = np.nonzero(lab_img[box] == k)
-        xy = np.stack([ii, jj], 1).astype(np.float64) * cell
-        cells = np.stack([ii + box[0].start, jj + box[1].start], 1)
-        rng = np.random.default_rng(len(xy))
-        for _ in range(3):
-            if len(xy) * cell < config.wall_min_length_m:
-                break
-            pairs = rng.integers(0, len(xy), (64, 2))
-            d = xy[pairs[:, 1]] - xy[pairs[:, 0]]
-            norm = np.hypot(d[:, 0], d[:, 1])
-            ok = norm > 0
-            if not ok.any():
-                break
-            d, origin = d[ok] / norm[ok, None], xy[pairs[ok, 0]]
-            normal = np.stack([-d[:, 1], d[:, 0]], 1)
-            rel = xy[None, :, :] - origin[:, None, :]
-            inl = np.abs((rel * normal[:, None, :]).sum(-1)) <= config.wall_band_m
-            best = int(inl.sum(1).argmax())
-            mask = inl[best]
-            along = (rel[best] * d[best]).sum(-1)[mask]
-            if along.max() - along.min() + cell < config.wall_min_length_m:
-                break
-            walls[cells[mask, 0], cells[mask, 1]] = True
-            xy, cells = xy[~mask], cells[~mask]
-    return walls
 
 
 @dataclass
@@ -227,13 +213,50 @@ class _Stats:
     extent: np.ndarray
 
 
+_EIGHT = np.ones((3, 3), bool)
+
+
+def _line_walls(
+    flat: np.ndarray, z: np.ndarray, shape: np.ndarray, config: ClusterConfig
+) -> np.ndarray:
+    """Wall cells (flat bool) of the straight-wall rule on the grid of all the points
+    (:func:`~robotapp.perception.detection.walls.line_wall_cells`), its lines drawn
+    through the cells holding >= ``tall_min_points`` points above ``tall_m`` where a
+    component has them."""
+    ncell = int(shape[0] * shape[1])
+    if config.wall_min_length_m <= 0:
+        return np.zeros(ncell, bool)
+    occupied = np.bincount(flat, minlength=ncell) >= config.min_cell_points
+    lab_img, nlab = ndimage.label(occupied.reshape(shape), structure=_EIGHT)
+    if nlab == 0:
+        return np.zeros(ncell, bool)
+    seeds = None
+    if config.tall_m > 0:
+        high = np.bincount(flat[z > config.tall_m], minlength=ncell)
+        seeds = (occupied & (high >= max(1, config.tall_min_points))).reshape(shape)
+    walls = line_wall_cells(
+        lab_img,
+        config.cell_m,
+        config.max_extent_m,
+        config.wall_min_length_m,
+        config.wall_band_m,
+        seeds,
+    )
+    return walls.ravel()
+
+
 def _grid_stats(
-    pts: np.ndarray, pix: np.ndarray, base: np.ndarray, config: ClusterConfig
+    pts: np.ndarray,
+    pix: np.ndarray,
+    base: np.ndarray,
+    config: ClusterConfig,
+    structure: np.ndarray,
 ) -> _Stats | None:
-    """The "grid" method at cell level: every statistic is first reduced per occupied
-    cell (bincount, unbuffered min/max) and then per label over its cells, so nothing
-    per point is sorted or copied; the extent is taken over the label's cell centres
-    (principal axes, full range + one cell)."""
+    """The "grid" method at cell level: the straight walls found on all the points'
+    cells, the tall ``structure`` points dropped, then every statistic is first reduced
+    per occupied cell (bincount, unbuffered min/max) and then per label over its cells,
+    so nothing per point is sorted or copied; the extent is taken over the label's cell
+    centres (principal axes, full range + one cell)."""
     cell = config.cell_m
     ij = np.floor(base[:, :2] / cell).astype(np.intp)
     lo = ij.min(axis=0)
@@ -241,15 +264,17 @@ def _grid_stats(
     shape = ij.max(axis=0) + 1
     flat = ij[:, 0] * shape[1] + ij[:, 1]
     ncell = int(shape[0] * shape[1])
+    walls = _line_walls(flat, base[:, 2], shape, config)
+    if structure.any():
+        # a cell that lost most of its points to a structure keeps only its residue
+        walls |= np.bincount(flat[structure], minlength=ncell) > np.bincount(
+            flat[~structure], minlength=ncell
+        )
+        keep = ~structure
+        pts, pix, base, flat = pts[keep], pix[keep], base[keep], flat[keep]
     cnt = np.bincount(flat, minlength=ncell)
-    occupied = cnt >= config.min_cell_points
-    eight = np.ones((3, 3), bool)
-    lab_img, nlab = ndimage.label(occupied.reshape(shape), structure=eight)
-    if config.wall_min_length_m > 0 and nlab:
-        walls = _wall_cells(lab_img, cell, config)
-        if walls.any():
-            occupied &= ~walls.ravel()
-            lab_img, nlab = ndimage.label(occupied.reshape(shape), structure=eight)
+    occupied = (cnt >= config.min_cell_points) & ~walls
+    lab_img, nlab = ndimage.label(occupied.reshape(shape), structure=_EIGHT)
     if nlab == 0:
         return None
     occ = np.flatnonzero(occupied)
@@ -284,6 +309,14 @@ def _grid_stats(
             target = np.arange(nlab)
             target[low[close]] = tall[nearest[close]]
             lab = target[lab]
+    lab, nlab = split_wide(
+        lab,
+        nlab,
+        Cells(centre, w, top_c, sum_opt[:, 2]),
+        cell,
+        config.split,
+        lambda n, z: bool(n >= min_points(config, np.array([z]))[0]),
+    )
     counts, mean_opt, mean_base, top = per_label(lab, nlab)
     pmin = np.stack([_group_min(pmin_c[:, c], lab, nlab) for c in range(2)], 1)
     pmax = np.stack([_group_max(pmax_c[:, c], lab, nlab) for c in range(2)], 1)
@@ -347,7 +380,10 @@ def cluster(
     rot, t = base_from_optical(mount)
     base = transform(pts, rot, t)
     if config.method == "grid":
-        stats = _grid_stats(pts, pix, base, config)
+        structure = tall_structure_points(
+            base, (float(t[0]), float(t[1])), config.tall_m, config.tall_min_points
+        )
+        stats = _grid_stats(pts, pix, base, config, structure)
     else:
         stats = _point_stats(_dbscan_labels(pts, config), pts, base, pix, config)
     if stats is None:

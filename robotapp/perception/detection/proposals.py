@@ -5,8 +5,11 @@ Y = (v - cy) Z / fy, Z (:func:`~robotapp.common.geometry.backproject`) -> ground
 (RANSAC plane n . p + d = 0, checked against the mount's calibrated floor,
 :mod:`~robotapp.perception.detection.ground`) -> Euclidean clustering of the non-ground
 points into segments (:mod:`~robotapp.perception.detection.clustering`; its point counts
-scaled to the frame's camera, :func:`~robotapp.perception.detection.clustering.for_camera`)
--> the local
+scaled to the frame's camera, :func:`~robotapp.perception.detection.clustering.for_camera`;
+and, not in the paper but ours, the points of walls and tall structures dropped
+(:mod:`~robotapp.perception.detection.walls`) and a segment wider than one person split
+at the height valley between two heads (:mod:`~robotapp.perception.detection.split`), so
+that each segment holds one person, as the paper's class vote assumes) -> the local
 sliding templates T1..T5 of each segment, 5 l ROIs sized by its distance z
 (:func:`~robotapp.perception.detection.templates.local_templates`).
 
