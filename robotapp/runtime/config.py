@@ -43,7 +43,7 @@ from robotapp.common.options import option
 from robotapp.drivers import factory
 from robotapp.perception.registry import PIPELINES
 from robotapp.perception.tracking.tracker import TrackerConfig
-from robotapp.runtime.governor import MotionConfig
+from robotapp.runtime.motion_config import MotionConfig
 from robotapp.view.config import ViewConfig
 
 #: The value of a path option that stands for the file the package ships (its option names
