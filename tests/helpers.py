@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import asyncio
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Real depth frames held beside the checkout (never copied into it; see each test's skip
+#: reason): ``$ROBOTAPP_REALDATA``, else ../shared/realdata.
+REALDATA = Path(os.environ.get("ROBOTAPP_REALDATA", ROOT.parent / "shared" / "realdata"))
 
 #: A small sensor (a fifth of qHD) for scenario files in tests: fast to render.
 SMALL_SENSOR = """

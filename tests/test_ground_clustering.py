@@ -4,7 +4,6 @@ checked on frames rendered by the simulator (robotapp.world.render) with ground 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,9 +23,9 @@ from robotapp.perception.detection.clustering import ClusterConfig, cluster
 from robotapp.perception.detection.ground import GroundConfig, plane_angle_deg, remove_ground
 from robotapp.world.render import DepthRenderer, RenderResult
 from robotapp.world.spec import PersonState, SensorSpec, WallSpec
+from tests.helpers import REALDATA
 
 ORIGIN = Pose2D()
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 CORRIDOR = (WallSpec((0.0, 2.6), (9.0, 2.6)), WallSpec((0.0, -2.6), (9.0, -2.6)))
 
 

@@ -18,6 +18,7 @@ from robotapp.common.geometry import base_from_optical
 from robotapp.common.types import CameraMount, Intrinsics, Pose2D
 from robotapp.drivers.playback.depth_png import encode_depth_mm, read_depth_png, write_depth_png
 from robotapp.drivers.playback.recording import RecordingReader
+from tests.helpers import REALDATA
 
 #: the bag tests write their bags with rosbags (the extras 'ros' and 'dev'); the folder
 #: tests need nothing more
@@ -26,7 +27,6 @@ needs_rosbags = pytest.mark.skipif(
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-REALDATA = ROOT.parent / "shared" / "realdata"
 DEPTH_TOPIC = "/kinect2/qhd/image_depth_rect"
 INFO_TOPIC = "/kinect2/qhd/camera_info"
 OPTICAL = "kinect2_rgb_optical_frame"

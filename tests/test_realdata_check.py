@@ -19,9 +19,9 @@ from robotapp.tools.realdata_check import FIVE_PEOPLE_PLANE, NICR_SD, plane_moun
 from robotapp.world.noise import Kinect2Noise
 from robotapp.world.render import DepthRenderer
 from robotapp.world.spec import PersonState, SensorSpec, WallSpec
+from tests.helpers import REALDATA
 
 ROOT = Path(__file__).resolve().parents[1]
-REALDATA = ROOT.parent / "shared" / "realdata"
 KINECT1 = {"width": 640, "height": 480, "fx": 525.0, "fy": 525.0, "cx": 319.5, "cy": 239.5}
 WALLS = (WallSpec((-1.0, 2.2), (12.0, 2.2), 3.0), WallSpec((-1.0, -2.2), (12.0, -2.2), 3.0))
 

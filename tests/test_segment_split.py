@@ -6,7 +6,6 @@ III-A, step 3): the valley split of a segment wider than one person
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import open3d as o3d
@@ -22,8 +21,8 @@ from robotapp.perception.detection.walls import tall_structure_points
 from robotapp.tools.realdata_check import FIVE_PEOPLE_PLANE, plane_mount
 from robotapp.world.render import DepthRenderer
 from robotapp.world.spec import PersonState, SensorSpec, WallSpec
+from tests.helpers import REALDATA
 
-REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 RULE = SplitRule()
 NO_SPLIT = ClusterConfig(split=SplitRule(max_parts=1))
 NO_TALL = ClusterConfig(tall_m=0)

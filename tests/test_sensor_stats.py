@@ -5,7 +5,6 @@ are absent: they are not part of the repository) of the real frames."""
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import cv2
@@ -14,9 +13,9 @@ import pytest
 
 from robotapp.tools import sensor_stats as ss
 from robotapp.world.sensor_structured_light import StructuredLightNoise
+from tests.helpers import REALDATA
 
 ROOT = Path(__file__).resolve().parents[1]
-REALDATA = Path(os.environ.get("ROBOTAPP_REALDATA", ROOT.parent / "shared" / "realdata"))
 
 
 @pytest.fixture(scope="module")
