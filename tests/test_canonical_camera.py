@@ -133,9 +133,10 @@ def test_a_depth_image_of_another_size_than_its_camera_is_refused() -> None:
 
 # -- the model's canonical camera ------------------------------------------------------
 @needs_model
-def test_the_shipped_model_has_no_camera_key_and_gets_the_training_worlds_sensor() -> None:
+def test_the_shipped_model_sees_through_the_training_worlds_sensor() -> None:
     meta = read_model_meta(SHIPPED_MODEL)
-    assert meta.camera is None
+    # the exporter writes the key since stage 3 (the same camera); earlier models had none
+    assert meta.camera in (None, DEFAULT_CAMERA)
     assert meta.canonical_camera == DEFAULT_CAMERA == SensorSpec().intrinsics()
     # its 270 x 480 input is the training renders' 540 x 960 halved
     assert (meta.input_height * 2, meta.input_width * 2) == (QHD.height, QHD.width)

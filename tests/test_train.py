@@ -19,21 +19,37 @@ from onnx import TensorProto, helper
 
 torch = pytest.importorskip("torch", reason="the 'train' extra (torch) is not installed")
 
+from robotapp.common.classes import CLASSES  # noqa: E402
+from robotapp.common.types import CameraMount, Intrinsics  # noqa: E402
+from robotapp.perception.detection.canonical import InputGeometry, same_camera  # noqa: E402
 from robotapp.perception.detection.detector import (  # noqa: E402
     Detector,
     DetectorConfig,
     box_iou,
     decode_deltas,
 )
+from robotapp.perception.detection.encoding import INVALID_RGB, jet_encode  # noqa: E402
 from robotapp.perception.detection.model_meta import (  # noqa: E402
     BBOX_MEANS,
     BBOX_STDS,
     ModelMeta,
 )
+from robotapp.tools.datasets.annotations import Annotation  # noqa: E402
 from robotapp.tools.datasets.dataset_synth import synth_dataset  # noqa: E402
-from robotapp.tools.train.data import TrainDataError, find_sources  # noqa: E402
+from robotapp.tools.evaluation.types import GtBox, Hypothesis  # noqa: E402
+from robotapp.tools.train.data import (  # noqa: E402
+    MIN_VISIBLE,
+    Encoding,
+    TrainDataError,
+    _candidates,
+    find_sources,
+    frame_image,
+    inside_fraction,
+    visible_boxes,
+)
 from robotapp.tools.train.export import to_onnx  # noqa: E402
 from robotapp.tools.train.network import FastRCNN, count_layers  # noqa: E402
+from robotapp.tools.train.operating_point import sweep  # noqa: E402
 from robotapp.tools.train.roi_align import roi_align  # noqa: E402
 from robotapp.tools.train.sampling import SamplingConfig, box_targets, sample_rois  # noqa: E402
 from robotapp.tools.train.trainer import TrainConfig, fast_rcnn_loss, model_meta  # noqa: E402
@@ -329,3 +345,98 @@ def test_init_fine_tunes_from_the_weights_of_a_checkpoint(tiny: Path, tmp_path: 
     bad.write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="cannot take initial weights"):
         train([str(tiny)], tmp_path / "d.onnx", still, init=bad)
+
+
+# -- training frames through the canonical camera ----------------------------------------
+def _vga_frame() -> tuple[np.ndarray, Intrinsics, list[Annotation]]:
+    """A 640x480 Kinect v1-like frame: a floor-to-wall ramp with holes, and three people:
+    one in the middle, one at the left edge, one whose box runs past the right border
+    (the VGA view is narrower than qHD's, so all three lie in the canonical view)."""
+    intr = Intrinsics(width=640, height=480, fx=580.0, fy=580.0, cx=319.5, cy=239.5)
+    rng = np.random.default_rng(3)
+    depth = np.linspace(0.6, 7.5, 640, dtype=np.float32)[None, :].repeat(480, 0)
+    depth = depth + rng.normal(0, 0.02, depth.shape).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.05] = 0.0
+    depth[255:286, 315:346] = 3.0  # the pedestrian's centre, (330, 270)
+    people = [
+        Annotation("pedestrian", (300.0, 120.0, 360.0, 420.0)),
+        Annotation("walker", (0.0, 200.0, 80.0, 470.0)),
+        Annotation("wheelchair", (610.0, 300.0, 700.0, 479.0)),
+    ]
+    return depth, intr, people
+
+
+def test_a_vga_training_image_is_the_detectors_canonical_input(tmp_path: Path) -> None:
+    """The training image of a 640x480 frame equals what the detector feeds the network
+    for the same depth (the re-projection into the model's qHD canonical camera), and its
+    boxes sit where the detector maps the frame's pixels."""
+    depth, intr, people = _vga_frame()
+    enc = Encoding()
+    detector = Detector(DetectorConfig(model_path=ROOT / "models" / "detector.onnx"))
+    assert same_camera(detector.meta.canonical_camera, enc.camera)
+    served, geometry = detector.encode(depth, intr)
+    assert isinstance(geometry, InputGeometry)
+    image, boxes, labels = frame_image(depth, intr, people, enc)
+    assert image.shape == (270, 480, 3) and np.array_equal(image, served)
+    # not the old stretch: the VGA view is narrower than qHD, its sides are no reading
+    assert not np.array_equal(image, enc.image(depth))
+    assert (image[:, 0] == INVALID_RGB).all() and (image[:, -1] == INVALID_RGB).all()
+    expected = geometry.to_input(np.array([p.box for p in people], np.float32))
+    inside = inside_fraction(expected, 270, 480) >= MIN_VISIBLE
+    assert inside.sum() >= 2
+    np.testing.assert_allclose(boxes, np.clip(expected[inside], 0, [480, 270, 480, 270]))
+    kept = [p for p, k in zip(people, inside, strict=True) if k]
+    assert labels.tolist() == [CLASSES.index(p.cls) for p in kept]
+    # the box and the image agree: the person's depth (a 3.0 m block around its box
+    # centre in the frame) lies at the centre of its mapped box in the training image
+    x1, y1, x2, y2 = boxes[0]
+    u, v = int((x1 + x2) / 2), int((y1 + y2) / 2)
+    assert (image[v, u] == jet_encode(np.full((1, 1), 3.0, np.float32))[0, 0]).all()
+    # the candidates go through the same map
+    assert len(_candidates(intr, CameraMount(z=1.0), enc)) > 0
+
+
+def test_a_box_outside_the_canonical_view_is_left_out_and_a_partial_one_clipped() -> None:
+    boxes = np.array([[-100, 0, -10, 100], [-20, 0, 80, 100], [400, 200, 500, 300]], np.float32)
+    labels = np.array([1, 2, 3], np.int64)
+    kept, kept_labels = visible_boxes(boxes, labels, 270, 480)
+    assert kept_labels.tolist() == [2, 3]
+    np.testing.assert_allclose(kept, [[0, 0, 80, 100], [400, 200, 480, 270]])
+
+
+def test_a_canonical_camera_frame_keeps_the_plain_scaling() -> None:
+    """A frame of the canonical camera (qHD) is not resampled: the image is the plain
+    nearest resize and the boxes the (W_in / W, H_in / H) scaling, bit for bit."""
+    intr = Intrinsics.kinect2_qhd()
+    rng = np.random.default_rng(4)
+    depth = rng.uniform(0.5, 8.0, (540, 960)).astype(np.float32)
+    people = [Annotation("crutches", (-30.5, 10.25, 130.75, 539.0))]
+    enc = Encoding()
+    assert enc.canonical_map(intr) is None
+    image, boxes, _ = frame_image(depth, intr, people, enc)
+    assert np.array_equal(image, enc.image(depth))
+    sx, sy = 480 / 960, 270 / 540
+    b = people[0].box
+    assert boxes.tolist() == [
+        np.array([b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy], np.float32).tolist()
+    ]
+
+
+def test_operating_point_sweep_counts_hits_and_false_alarms_per_threshold() -> None:
+    """Two people; three detections: a hit at 0.95, a wrong class at 0.8 (a false alarm
+    and its person missed), a hit at 0.6. Precision and recall follow at each threshold."""
+    gts = [
+        GtBox(0, "pedestrian", (10, 10, 50, 100), False),
+        GtBox(1, "walker", (10, 10, 50, 100), False),
+    ]
+    hyps = [
+        Hypothesis(0, "pedestrian", (11, 10, 50, 100), 0.95),
+        Hypothesis(1, "wheelchair", (10, 10, 50, 100), 0.8),
+        Hypothesis(1, "walker", (10, 12, 50, 100), 0.6),
+    ]
+    rows = {r["threshold"]: r for r in sweep(gts, hyps, (0.5, 0.7, 0.9, 0.99))}
+    assert (rows[0.9]["tp"], rows[0.9]["fp"], rows[0.9]["recall"]) == (1, 0, 0.5)
+    assert rows[0.7]["precision"] == pytest.approx(0.5) and rows[0.7]["recall"] == 0.5
+    assert rows[0.5]["precision"] == pytest.approx(2 / 3) and rows[0.5]["recall"] == 1.0
+    assert rows[0.99]["tp"] == 0 and rows[0.99]["precision"] == 1.0
+    assert rows[0.5]["map_at"] > rows[0.9]["map_at"]

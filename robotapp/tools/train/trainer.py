@@ -177,6 +177,7 @@ def model_meta(config: TrainConfig, description: str) -> ModelMeta:
         bbox_stds=BBOX_STDS,
         trained=True,
         description=description,
+        camera=enc.camera,
     )
 
 
