@@ -22,13 +22,14 @@ def test_dataset_synth_then_train_and_estimate_params_on_its_splits(
 ) -> None:
     monkeypatch.setattr(cli.train, "setup_logging", lambda level: None)  # keep pytest's
     data = tmp_path / "runs" / "dataset"
-    # seed 1: of its first two scenes one is in train, one in val (3 frames each)
-    synth = ["dataset", "synth", "--out", str(data), "--frames", "6", "--seed", "1"]
-    assert cli.main([*synth, "--frames-per-scene", "3"]) == 0
+    # seed 1: of its first two scenes one is in train, one in val (6 frames each: fewer
+    # leave estimate-params too few detection pairs for a covariance)
+    synth = ["dataset", "synth", "--out", str(data), "--frames", "12", "--seed", "1"]
+    assert cli.main([*synth, "--frames-per-scene", "6"]) == 0
     manifest = json.loads((data / "dataset.json").read_text())
     assert manifest["format"] == "recording"
-    assert manifest["splits"]["train"]["frames"] == manifest["splits"]["val"]["frames"] == 3
-    assert "train 3, val 3, test 0" in capsys.readouterr().out
+    assert manifest["splits"]["train"]["frames"] == manifest["splits"]["val"]["frames"] == 6
+    assert "train 6, val 6, test 0" in capsys.readouterr().out
 
     model = tmp_path / "runs" / "model.onnx"
     train = ["train", "--data", str(data / "train"), "--val", str(data / "val")]
@@ -36,7 +37,7 @@ def test_dataset_synth_then_train_and_estimate_params_on_its_splits(
     small += ["--rois-per-batch", "16", "--checkpoint-every", "2"]
     assert cli.main([*train, "--out", str(model), *small]) == 0
     out = capsys.readouterr().out
-    assert "trained 2 iterations" in out and "on 3 frames" in out, out
+    assert "trained 2 iterations" in out and "on 6 frames" in out, out
     assert "best validation MAP" in out  # the val split was read
     assert Detector(DetectorConfig(model_path=model)).meta.trained
 
@@ -46,4 +47,4 @@ def test_dataset_synth_then_train_and_estimate_params_on_its_splits(
     assert cli.main([*estimate, "--out", str(params)]) == 0
     assert "written to" in capsys.readouterr().out
     loaded = TrackingParams.load(params)
-    assert loaded.extra["frames"] == 3 and loaded.frame_rate_hz == 5.0
+    assert loaded.extra["frames"] == 6 and loaded.frame_rate_hz == 5.0

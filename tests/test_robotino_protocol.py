@@ -323,7 +323,8 @@ def test_kinematic_constants() -> None:
 )
 def test_forward_and_inverse_round_trip(vx: float, vy: float, omega: float, geometry) -> None:
     speeds = motor_speeds(vx, vy, omega, geometry)
-    if max(abs(m) for m in speeds) < geometry.max_rpm:
+    # a clamped command comes out at max_rpm up to rounding: only unclamped ones round-trip
+    if max(abs(m) for m in speeds) < geometry.max_rpm * (1.0 - 1e-6):
         back = body_velocity(*speeds, geometry)
         assert math.isclose(back.vx, vx, abs_tol=1e-9)
         assert math.isclose(back.vy, vy, abs_tol=1e-9)
