@@ -9,6 +9,7 @@ columns in pixels and the focal length (the projector's shadows).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -69,20 +70,24 @@ def grazing_failures(
     return weak[rng.random(len(weak)) < (theta - g0) / (g1 - g0)]
 
 
+class EdgeParams(Protocol):
+    """What :func:`edge_effects` reads of a sensor model's parameters."""
+
+    edge_jump_m: float
+    edge_jump_rel: float
+    flying: float
+    holes: float
+
+
 def edge_effects(
-    out: np.ndarray,
-    z: np.ndarray,
-    rng: np.random.Generator,
-    *,
-    jump_m: float,
-    jump_rel: float,
-    flying: float,
-    holes: float,
+    out: np.ndarray, z: np.ndarray, rng: np.random.Generator, params: EdgeParams
 ) -> None:
-    """At the edge samples of ``z`` (:func:`edge_samples`), in ``out`` in place: with
-    probability ``flying`` a flying pixel, z_f + (0.1 + 0.8 u) (z_other - z_f) with u
-    uniform, a depth between the two surfaces; with probability ``holes`` no reading."""
-    er, ec, other = edge_samples(z, jump_m, jump_rel)
+    """At the edge samples of ``z`` (:func:`edge_samples` with ``edge_jump_m``,
+    ``edge_jump_rel``), in ``out`` in place: with probability ``flying`` a flying pixel,
+    z_f + (0.1 + 0.8 u) (z_other - z_f) with u uniform, a depth between the two surfaces;
+    with probability ``holes`` no reading."""
+    flying, holes = params.flying, params.holes
+    er, ec, other = edge_samples(z, params.edge_jump_m, params.edge_jump_rel)
     u = rng.random((2, len(er)))
     fly = (u[0] < flying) & (out[er, ec] > 0)
     zf = out[er[fly], ec[fly]]

@@ -108,15 +108,7 @@ def apply_structured_light(
     signal = geometry.cos_incidence if albedo is None else geometry.cos_incidence * albedo
     out.ravel()[grazing_failures(z, signal, rng, params.grazing_deg)] = 0.0
 
-    edge_effects(
-        out,
-        z,
-        rng,
-        jump_m=params.edge_jump_m,
-        jump_rel=params.edge_jump_rel,
-        flying=params.flying,
-        holes=params.holes,
-    )
+    edge_effects(out, z, rng, params)
 
     valid = out > 0
     w = np.where(valid, 1.0 / np.where(valid, out, 1.0), 0.0) + params.noise_inv * gauss

@@ -152,15 +152,7 @@ def apply_tof(
     signal = geometry.cos_incidence if albedo is None else geometry.cos_incidence * albedo
     out.ravel()[grazing_failures(z, signal, rng, params.grazing_deg)] = 0.0
 
-    edge_effects(
-        out,
-        z,
-        rng,
-        jump_m=params.edge_jump_m,
-        jump_rel=params.edge_jump_rel,
-        flying=params.flying,
-        holes=params.holes,
-    )
+    edge_effects(out, z, rng, params)
 
     bias = multipath_bias(z, geometry, params)
     if bias is not None:
